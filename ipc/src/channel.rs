@@ -19,6 +19,7 @@
 //! | `d2m2/measured_cf` | [`TipWrench`] | driver → controller, recorder | 0.7 ms | 0 | 512 / 1 | 5 ms |
 //! | `d2m2/servo_jf` | [`JointTorqueCommand`] | controller → driver, recorder | 0.7 ms | 0 | 512 / 1 | 5 ms |
 //! | `davinci/measured_cp` | [`TrackingSample`] | tracker → estimator, recorder | ~17 ms | 0 | 64 / 8 | 250 ms |
+//! | `davinci/operating_state` | [`TrackerStatus`] | tracker → estimator, recorder | 0.7 ms (one per driver tick) | 0 | 512 / 8 | 5 ms |
 //! | `heart/measured_cp` | [`HeartTruth`] | simulated plant → tracker emulation, recorder | 0.7 ms | 0 | 512 / 1 | 5 ms |
 //! | `heart/estimate` | [`HeartEstimate`] | estimator → controller, recorder | 0.7 ms | 0 | 512 / 1 | 5 ms |
 //! | `console/setpoint_cp` | [`ConsoleCommand`] | console → controller, recorder | 1 ms | 0 | 512 / 1 | 50 ms |
@@ -63,7 +64,7 @@
 use crate::bounds::Bounds;
 use crate::messages::{
     ConsoleCommand, ControllerState, HeartEstimate, HeartTruth, Heartbeat, JointState,
-    JointTorqueCommand, Message, ProcessKind, TipWrench, TrackingSample,
+    JointTorqueCommand, Message, ProcessKind, TipWrench, TrackerStatus, TrackingSample,
 };
 
 /// A channel of the system.
@@ -77,6 +78,9 @@ pub enum Channel {
     D2m2ServoJf,
     /// `davinci/measured_cp`: [`TrackingSample`], tracker → estimator.
     DavinciMeasuredCp,
+    /// `davinci/operating_state`: [`TrackerStatus`], one per driver tick the
+    /// tracker processed (the estimator's lockstep barrier).
+    DavinciOperatingState,
     /// `heart/measured_cp`: [`HeartTruth`], simulated plant's ground truth.
     HeartMeasuredCp,
     /// `heart/estimate`: [`HeartEstimate`], estimator → controller.
@@ -126,11 +130,12 @@ const FAST: ChannelSettings = ChannelSettings {
 
 impl Channel {
     /// Every channel, heartbeats included.
-    pub const ALL: [Channel; 14] = [
+    pub const ALL: [Channel; 15] = [
         Channel::D2m2MeasuredJs,
         Channel::D2m2MeasuredCf,
         Channel::D2m2ServoJf,
         Channel::DavinciMeasuredCp,
+        Channel::DavinciOperatingState,
         Channel::HeartMeasuredCp,
         Channel::HeartEstimate,
         Channel::ConsoleSetpointCp,
@@ -150,6 +155,7 @@ impl Channel {
             Channel::D2m2MeasuredCf => "d2m2/measured_cf",
             Channel::D2m2ServoJf => "d2m2/servo_jf",
             Channel::DavinciMeasuredCp => "davinci/measured_cp",
+            Channel::DavinciOperatingState => "davinci/operating_state",
             Channel::HeartMeasuredCp => "heart/measured_cp",
             Channel::HeartEstimate => "heart/estimate",
             Channel::ConsoleSetpointCp => "console/setpoint_cp",
@@ -172,6 +178,7 @@ impl Channel {
             Channel::D2m2MeasuredCf => TipWrench::TYPE_NAME,
             Channel::D2m2ServoJf => JointTorqueCommand::TYPE_NAME,
             Channel::DavinciMeasuredCp => TrackingSample::TYPE_NAME,
+            Channel::DavinciOperatingState => TrackerStatus::TYPE_NAME,
             Channel::HeartMeasuredCp => HeartTruth::TYPE_NAME,
             Channel::HeartEstimate => HeartEstimate::TYPE_NAME,
             Channel::ConsoleSetpointCp => ConsoleCommand::TYPE_NAME,
@@ -188,6 +195,10 @@ impl Channel {
             | Channel::D2m2ServoJf
             | Channel::HeartMeasuredCp
             | Channel::HeartEstimate => FAST,
+            Channel::DavinciOperatingState => ChannelSettings {
+                default_buffer_size: 8,
+                ..FAST
+            },
             Channel::DavinciMeasuredCp => ChannelSettings {
                 subscriber_max_buffer_size: 64,
                 default_buffer_size: 8,
@@ -226,7 +237,8 @@ impl Channel {
             | Channel::D2m2MeasuredCf
             | Channel::D2m2ServoJf
             | Channel::HeartMeasuredCp
-            | Channel::HeartEstimate => b.with_max_age_ns(5_000_000),
+            | Channel::HeartEstimate
+            | Channel::DavinciOperatingState => b.with_max_age_ns(5_000_000),
             Channel::DavinciMeasuredCp => b.with_max_age_ns(250_000_000),
             Channel::ConsoleSetpointCp => b.with_max_age_ns(50_000_000),
             Channel::ControllerOperatingState => b.with_max_age_ns(100_000_000),

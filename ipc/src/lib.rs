@@ -121,10 +121,11 @@ pub use liveness::{
 pub use messages::{
     ConsoleCommand, ControllerMode, ControllerState, HeartEstimate, HeartTruth, Heartbeat,
     JointState, JointTorqueCommand, Message, ModeRequest, ProcessKind, ProcessState, Stamp,
-    TipWrench, TrackingSample, fault,
+    TipWrench, TrackerStatus, TrackingSample, fault,
 };
 pub use port::{Publisher, SendReport, Subscriber, WaitOutcome};
 pub use session::{
     CleanupReport, MAX_PREFIX_LEN, MAX_ROOT_PATH_LEN, NodeInfo, NodeScan, NodeStatus, Session,
-    SessionConfig, SignalHandling, SubscriberOptions, iceoryx2_prefix, validate_prefix,
+    SessionConfig, SignalHandling, SubscriberOptions, iceoryx2_prefix, remove_session_files,
+    session_files, validate_prefix,
 };

@@ -136,6 +136,11 @@ impl HeartbeatPublisher {
     pub fn kind(&self) -> ProcessKind {
         self.kind
     }
+
+    /// Heartbeats sent so far.
+    pub fn sent(&self) -> u64 {
+        self.publisher.sent()
+    }
 }
 
 /// Watches one peer process's heartbeats.

@@ -268,7 +268,7 @@ pub struct TipWrench {
 /// Joint torque command (`d2m2/servo_jf`).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("beatforce::v1::JointTorqueCommand")]
+#[type_name("beatforce::v2::JointTorqueCommand")]
 pub struct JointTorqueCommand {
     /// Capture time (of the state it answers, or of the computation) and sequence.
     pub stamp: Stamp,
@@ -277,6 +277,12 @@ pub struct JointTorqueCommand {
     pub answers_step: u64,
     /// Joint torques, N·m.
     pub tau_nm: [f64; 5],
+    /// Provenance: the sequence number of the [`HeartEstimate`] the command
+    /// was computed with (0: none), so a replay feeds the same one.
+    pub heart_seq: u64,
+    /// Provenance: the sequence number of the [`ConsoleCommand`] it was
+    /// computed with (0: none).
+    pub console_seq: u64,
 }
 
 /// One da Vinci tracking sample of the heart surface (`davinci/measured_cp`).
@@ -293,6 +299,25 @@ pub struct TrackingSample {
     pub valid: u8,
     /// Zero.
     pub _pad: [u8; 7],
+}
+
+/// The tracker's status after one driver tick (`davinci/operating_state`):
+/// published once per tick it processed, after the [`TrackingSample`]s it
+/// released on that tick, so a subscriber that has it has those samples too.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("beatforce::v1::TrackerStatus")]
+pub struct TrackerStatus {
+    /// The driver tick's capture time, and sequence.
+    pub stamp: Stamp,
+    /// The driver tick (`JointState::step`) this status closes.
+    pub step: u64,
+    /// Samples sent on `davinci/measured_cp` so far (this tick's included).
+    pub samples_sent: u64,
+    /// Frames captured so far.
+    pub captured: u64,
+    /// Frames dropped so far (the point was not found).
+    pub dropped: u64,
 }
 
 /// Heart-motion estimate for the force controller (`heart/estimate`).
@@ -400,7 +425,8 @@ const _: () = {
     assert!(size_of::<Stamp>() == 16);
     assert!(size_of::<JointState>() == 104);
     assert!(size_of::<TipWrench>() == 48);
-    assert!(size_of::<JointTorqueCommand>() == 64);
+    assert!(size_of::<JointTorqueCommand>() == 80);
+    assert!(size_of::<TrackerStatus>() == 48);
     assert!(size_of::<TrackingSample>() == 48);
     assert!(size_of::<HeartEstimate>() == 112);
     assert!(size_of::<HeartTruth>() == 88);
@@ -443,6 +469,29 @@ impl JointTorqueCommand {
             stamp: Stamp::at(capture_ns),
             answers_step,
             tau_nm,
+            heart_seq: 0,
+            console_seq: 0,
+        }
+    }
+
+    /// The same command, naming the heart estimate and console command it
+    /// was computed with (their sequence numbers; 0: none).
+    pub fn with_inputs(mut self, heart_seq: u64, console_seq: u64) -> Self {
+        self.heart_seq = heart_seq;
+        self.console_seq = console_seq;
+        self
+    }
+}
+
+impl TrackerStatus {
+    /// The status closing driver tick `step` (captured at `capture_ns`).
+    pub fn new(capture_ns: u64, step: u64, samples_sent: u64, captured: u64, dropped: u64) -> Self {
+        Self {
+            stamp: Stamp::at(capture_ns),
+            step,
+            samples_sent,
+            captured,
+            dropped,
         }
     }
 }
@@ -611,7 +660,8 @@ macro_rules! message {
 
 message!(JointState, "beatforce::v1::JointState");
 message!(TipWrench, "beatforce::v1::TipWrench");
-message!(JointTorqueCommand, "beatforce::v1::JointTorqueCommand");
+message!(JointTorqueCommand, "beatforce::v2::JointTorqueCommand");
+message!(TrackerStatus, "beatforce::v1::TrackerStatus");
 message!(TrackingSample, "beatforce::v1::TrackingSample");
 message!(HeartEstimate, "beatforce::v1::HeartEstimate");
 message!(HeartTruth, "beatforce::v1::HeartTruth");
@@ -726,6 +776,13 @@ impl Check for ControllerState {
     }
 }
 
+impl Check for TrackerStatus {
+    fn check(&self, _b: &Bounds) -> Result<(), Reject> {
+        // Counters: at most one sample per captured frame.
+        require(self.samples_sent <= self.captured && self.dropped <= self.captured)
+    }
+}
+
 impl Check for Heartbeat {
     fn check(&self, _b: &Bounds) -> Result<(), Reject> {
         require(
@@ -756,6 +813,7 @@ mod tests {
             JointTorqueCommand::TYPE_NAME
         );
         assert_eq!(type_name::<TrackingSample>(), TrackingSample::TYPE_NAME);
+        assert_eq!(type_name::<TrackerStatus>(), TrackerStatus::TYPE_NAME);
         assert_eq!(type_name::<HeartEstimate>(), HeartEstimate::TYPE_NAME);
         assert_eq!(type_name::<HeartTruth>(), HeartTruth::TYPE_NAME);
         assert_eq!(type_name::<ConsoleCommand>(), ConsoleCommand::TYPE_NAME);

@@ -95,6 +95,11 @@ impl<T: Message> Publisher<T> {
         self.channel
     }
 
+    /// Samples sent so far (sequence numbers used, failed deliveries included).
+    pub fn sent(&self) -> u64 {
+        self.next_seq - 1
+    }
+
     /// Subscribers connected now.
     pub fn subscriber_count(&self) -> usize {
         self.service.dynamic_config().number_of_subscribers()

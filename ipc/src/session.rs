@@ -141,11 +141,16 @@ impl SubscriberOptions {
     }
 
     /// A recorder: the largest buffer the channel offers, so that every
-    /// sample is kept between wake-ups (losses show in `ReceiveStats::lost`).
+    /// sample is kept between wake-ups (losses show in `ReceiveStats::lost`),
+    /// and no deadline: a recorder keeps late samples (and lockstep sessions
+    /// stamp simulated time, which is "old" on the monotonic clock). Content
+    /// and sequence are still checked.
     pub fn recorder(channel: Channel) -> Self {
+        let mut bounds = channel.bounds().with_max_age_ns(u64::MAX);
+        bounds.max_future_ns = u64::MAX;
         Self {
             buffer_size: Some(channel.settings().subscriber_max_buffer_size),
-            bounds: None,
+            bounds: Some(bounds),
         }
     }
 
@@ -482,6 +487,52 @@ impl Session {
         })?;
         Ok(report)
     }
+}
+
+/// The files a session prefix has left behind: `/dev/shm` segments and
+/// entries under `root_path` (default `/tmp/iceoryx2/`) whose names start
+/// with the prefix's iceoryx2 prefix. Call it once every process of the
+/// session has exited; with processes alive it lists their live resources.
+pub fn session_files(prefix: &str, root_path: Option<&std::path::Path>) -> Vec<PathBuf> {
+    let start = iceoryx2_prefix(prefix);
+    let root = root_path.map_or_else(|| PathBuf::from("/tmp/iceoryx2"), PathBuf::from);
+    let mut found = Vec::new();
+    let mut dirs = vec![PathBuf::from("/dev/shm"), root];
+    while let Some(dir) = dirs.pop() {
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            let path = e.path();
+            if e.file_name().to_string_lossy().starts_with(&start) {
+                found.push(path);
+            } else if dir != std::path::Path::new("/dev/shm")
+                && e.file_type().is_ok_and(|t| t.is_dir())
+            {
+                dirs.push(path);
+            }
+        }
+    }
+    found.sort();
+    found
+}
+
+/// Removes what [`session_files`] lists — among them the one persistent
+/// `…global_mgmt` segment iceoryx2 keeps per prefix — and returns the
+/// files it could not remove. Only for a prefix whose processes have all
+/// exited: it would pull shared memory from under live ones.
+pub fn remove_session_files(prefix: &str, root_path: Option<&std::path::Path>) -> Vec<PathBuf> {
+    session_files(prefix, root_path)
+        .into_iter()
+        .filter(|p| {
+            let r = if p.is_dir() {
+                std::fs::remove_dir_all(p)
+            } else {
+                std::fs::remove_file(p)
+            };
+            r.is_err() && p.exists()
+        })
+        .collect()
 }
 
 fn check_payload<T: Message>(channel: Channel) -> Result<(), CreateError> {

@@ -24,7 +24,7 @@ fn receivers_reject_and_count_bad_samples() {
     let s = inst.session("v");
     let ch = Channel::D2m2MeasuredCf;
     let mut sub = s
-        .subscriber::<TipWrench>(ch, SubscriberOptions::recorder(ch))
+        .subscriber::<TipWrench>(ch, SubscriberOptions::new().buffer_size(64))
         .expect("sub");
     let mut publ = s.publisher::<TipWrench>(ch).expect("pub");
     let max_age = ch.bounds().max_age_ns;
@@ -76,7 +76,7 @@ fn out_of_range_covers_bytes_clocks_and_per_channel_bounds() {
     let s = inst.session("v");
     let ch = Channel::ConsoleSetpointCp;
     let mut sub = s
-        .subscriber::<ConsoleCommand>(ch, SubscriberOptions::recorder(ch))
+        .subscriber::<ConsoleCommand>(ch, SubscriberOptions::new().buffer_size(64))
         .expect("sub");
     let mut publ = s.publisher::<ConsoleCommand>(ch).expect("pub");
     let good = ConsoleCommand::new(
@@ -208,7 +208,10 @@ fn a_recorder_keeps_every_sample_and_a_controller_the_newest() {
             .expect("send");
     }
     let mut steps = Vec::new();
-    while let Some(m) = recorder.try_receive(T0).expect("receive") {
+    // Drained a minute later: a recorder has no deadline (the control
+    // subscriber would reject these as stale).
+    let late = T0 + 60_000_000_000;
+    while let Some(m) = recorder.try_receive(late).expect("receive") {
         steps.push(m.step);
     }
     assert_eq!(steps, (0..n).collect::<Vec<_>>(), "every sample, in order");

@@ -1,6 +1,6 @@
 //! `beatforce simulate`: the paper's Section IV study, and beyond.
 
-use crate::heart_estimate_cmd::TrackingArgs;
+use beatforce_app::TrackingArgs;
 use crate::plot::{AxisCurve, draw_xyz};
 use anyhow::{Context, Result, bail};
 use beatforce_control::LawKind;
@@ -184,7 +184,7 @@ pub fn run(args: Args) -> Result<()> {
             tracked,
             tracker,
             estimator: &estimator,
-            blend_s: 0.25,
+            blend_s: args.tracking.blend_s,
         })
     } else {
         None

@@ -2,8 +2,12 @@
 //!
 //! Process conventions, written once: a bad flag or any failure is one line
 //! on stderr and exit status 2 (help and version exit 0); logs go to stderr
-//! through `tracing` (`RUST_LOG` filters, default `info`); and the lockstep
-//! processes read their timeouts from one TOML shape.
+//! through `tracing` (`RUST_LOG` filters, default `info`); the processes
+//! read their timeouts from one TOML shape; the session flags
+//! ([`SessionArgs`]) and the tracking flags ([`TrackingArgs`]) are the same
+//! everywhere; the processes that follow the driver's servo tick do so with
+//! one [`TickFollower`]; every process beats ([`Beat`]) and ends by printing
+//! one JSON line ([`ProcessReport`]) that `beatforce session` collects.
 //!
 //! ```
 //! use beatforce_app::Timeouts;
@@ -11,6 +15,14 @@
 //! assert_eq!(t.tick_timeout_s, 0.5);
 //! assert!(Timeouts::from_toml("tick_timeout = 1.0", "x.toml").is_err());
 //! ```
+
+mod follow;
+mod report;
+mod tracking;
+
+pub use follow::{Beat, Tick, TickFollower, open_session};
+pub use report::{ChannelCounts, ProcessReport};
+pub use tracking::TrackingArgs;
 
 use anyhow::{Context, Result, bail};
 use beatforce_sim::Scenario;
@@ -74,15 +86,27 @@ pub struct SessionArgs {
     /// Simulated duration, s (overrides the scenario's).
     #[arg(long, value_name = "S")]
     pub duration: Option<f64>,
+    /// Heart motion (overrides the scenario's): a recording (CSV t,x,y,z or
+    /// MCAP), synthetic[:BPM[:HRV]] or none.
+    #[arg(long, value_name = "SOURCE")]
+    pub heart: Option<String>,
+    /// Lockstep: follow the driver's simulated ticks one by one (stamps are
+    /// simulated time) instead of running in real time.
+    #[arg(long)]
+    pub lockstep: bool,
 }
 
 impl SessionArgs {
-    /// The scenario with `--duration` applied and validated.
+    /// The scenario with `--duration` and `--heart` applied and validated.
     pub fn scenario(&self) -> Result<Scenario> {
         let mut scenario = Scenario::load(&self.scenario)?;
         if let Some(d) = self.duration {
             scenario.duration_s = d;
             scenario.validate("--duration")?;
+        }
+        if let Some(h) = &self.heart {
+            scenario.heart.source = h.clone();
+            scenario.validate("--heart")?;
         }
         Ok(scenario)
     }

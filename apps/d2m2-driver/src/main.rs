@@ -43,10 +43,6 @@ use std::time::{Duration, Instant};
 struct Cli {
     #[command(flatten)]
     session: SessionArgs,
-    /// Wait for the command answering each tick (simulated time) instead of
-    /// running at the control period in real time.
-    #[arg(long)]
-    lockstep: bool,
     /// Driver settings (TOML, see config/d2m2-driver.toml); default: the
     /// built-in values, equal to that file's.
     #[arg(long, value_name = "PATH")]
@@ -97,7 +93,7 @@ fn json_axes(m: &[AxisMetrics; 3]) -> JsonAxes {
 fn run(cli: &Cli) -> Result<()> {
     let cfg = Timeouts::load(cli.config.as_deref())?;
     let scenario = cli.session.scenario()?;
-    if !cli.lockstep {
+    if !cli.session.lockstep {
         bail!("real-time mode is not implemented yet: run with --lockstep");
     }
     let stop = beatforce_app::stop_on_signal()?;

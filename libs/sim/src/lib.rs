@@ -37,6 +37,7 @@ pub use heart_profile::HeartProfile;
 pub use plant::{Contact, Plant, PlantState};
 pub use run::{
     AxisMetrics, EstimatedHeart, RunOptions, RunResult, Sensed, SimError, Simulation, TracePoint,
-    World, build_controller, contact_origin_m, tick_ns, tick_time_s,
+    World, build_controller, contact_origin_m, estimate_input, tick_ns, tick_time_s,
+    tracking_emulation,
 };
 pub use scenario::{Scenario, ScenarioError};

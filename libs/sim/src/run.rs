@@ -159,6 +159,40 @@ pub fn contact_origin_m(robot: &D2m2) -> Vector3<f64> {
     robot.tip_position(&robot.home_rad())
 }
 
+/// The emulated da Vinci tracking of a run: `tracked` (what the endoscope
+/// sees) started and faded in like the truth `truth`, from the truth's
+/// origin, observed by a tracker with `config`. The simulator and the
+/// `davinci-tracker` process both build theirs with this function.
+pub fn tracking_emulation<'a>(
+    scenario: &Scenario,
+    truth: Option<&dyn HeartMotion>,
+    tracked: &'a dyn HeartMotion,
+    config: TrackerConfig,
+) -> Result<Tracker<HeartProfile<'a>>, SimError> {
+    let origin = truth.map(|h| h.sample(0.0).position_m).unwrap_or_default();
+    let profile = HeartProfile::with_origin(
+        tracked,
+        scenario.heart.start_s,
+        scenario.heart.onset_s,
+        origin,
+    );
+    Ok(Tracker::new(profile, config)?)
+}
+
+/// What the controller may take from an estimate: whether it is usable
+/// (converged, tracking not stale) and the motion as a controller input.
+/// The simulator and the force-controller process share it.
+pub fn estimate_input(est: &beatforce_estimate::Estimate) -> (bool, HeartInput) {
+    (
+        est.converged && !est.tracking_stale,
+        HeartInput {
+            displacement_m: est.motion.position_m,
+            velocity_m_s: est.motion.velocity_m_s,
+            acceleration_m_s2: est.motion.acceleration_m_s2,
+        },
+    )
+}
+
 /// The time of tick `n`, s: the one definition of simulated time
 /// (`t_n = n·h`) the simulator, the driver and the controller share.
 pub fn tick_time_s(scenario: &Scenario, n: usize) -> f64 {
@@ -379,13 +413,9 @@ impl Simulation {
         opts: &RunOptions,
     ) -> Result<RunResult, SimError> {
         let sc = &self.scenario;
-        let origin = heart.map(|h| h.sample(0.0).position_m).unwrap_or_default();
-        let tracked_profile = estimated.map(|e| {
-            HeartProfile::with_origin(e.tracked, sc.heart.start_s, sc.heart.onset_s, origin)
-        });
-        let mut tracker = match (&tracked_profile, estimated) {
-            (Some(p), Some(e)) => Some(Tracker::new(p, e.tracker)?),
-            _ => None,
+        let mut tracker = match estimated {
+            Some(e) => Some(tracking_emulation(sc, heart, e.tracked, e.tracker)?),
+            None => None,
         };
         let mut est_state = estimated.map(|e| e.estimator.initial_state());
         let mut gate = FeedForwardGate::default();
@@ -421,15 +451,10 @@ impl Simulation {
                         e.estimator.update(state, &sample);
                     }
                     let est = e.estimator.estimate(state, t);
-                    let usable = est.converged && !est.tracking_stale;
+                    let (usable, raw) = estimate_input(&est);
                     if usable && result.estimate_usable_at_s.is_none() {
                         result.estimate_usable_at_s = Some(t);
                     }
-                    let raw = HeartInput {
-                        displacement_m: est.motion.position_m,
-                        velocity_m_s: est.motion.velocity_m_s,
-                        acceleration_m_s2: est.motion.acceleration_m_s2,
-                    };
                     gate.step(usable, &raw, h, e.blend_s)
                 }
                 _ => truth_input,
