@@ -163,6 +163,15 @@ impl Beat {
         Ok(())
     }
 
+    /// Beats with `state` now (a state change: `Running` once every port
+    /// exists, `Degraded` on a fault).
+    pub fn now(&mut self, state: ProcessState) -> Result<()> {
+        let now = monotonic_now_ns();
+        self.publisher.beat(now, state)?;
+        self.next_ns = now + HEARTBEAT_PERIOD_NS;
+        Ok(())
+    }
+
     /// The last beat (`Stopping`): monitors see a clean exit at once.
     pub fn goodbye(&mut self) {
         let _ = self
