@@ -11,13 +11,17 @@ fn prefix() -> TestPrefix {
     TestPrefix::new("lk")
 }
 
-/// Runs the controller and the driver in lockstep; the driver's JSON.
+/// Runs the controller and the driver in lockstep; the `details` of the
+/// driver's one-line report (steps, timing, per-axis metrics).
 fn lockstep(scenario: &str, duration: &str) -> Value {
     let prefix = prefix();
     let prefix = &prefix.0;
     let mut controller = Command::new(bin("force-controller"))
         .args(["--scenario", scenario, "--duration", duration])
-        .args(["--prefix", prefix])
+        .args(["--prefix", prefix, "--lockstep"])
+        // The two-process loop of `beatforce simulate` (no estimator, no
+        // console): the plant's heart truth and the scenario's command.
+        .args(["--heart-input", "truth", "--desired-force", "scenario"])
         .current_dir(workspace())
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
@@ -44,7 +48,15 @@ fn lockstep(scenario: &str, duration: &str) -> Value {
     let out = controller.wait_with_output().expect("controller output");
     assert!(driver.status.success(), "driver: {}", stderr(&driver));
     assert!(status.success(), "controller: {}", stderr(&out));
-    serde_json::from_str(&stdout(&driver)).expect("driver prints exactly one JSON object")
+    let text = stdout(&driver);
+    assert_eq!(text.lines().count(), 1, "driver prints one line: {text}");
+    let report: Value = serde_json::from_str(&text).expect("driver prints one JSON report");
+    assert_eq!(report["process"], "d2m2-driver", "{report}");
+    assert_eq!(report["interrupted"], false, "{report}");
+    let details = report["details"].clone();
+    assert_eq!(details["mode"], "lockstep", "{details}");
+    assert_eq!(details["deadline_misses"], 0, "{details}");
+    details
 }
 
 fn simulate(scenario: &str, duration: &str) -> Value {

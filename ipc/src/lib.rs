@@ -41,9 +41,14 @@
 //! connects any subscriber that appeared since the last send: no explicit
 //! `update_connections` is needed in 0.10 for the first sample to arrive),
 //! then notifies the event service. [`Subscriber::wait_until`] returns at
-//! once if a sample is waiting, otherwise blocks in the listener's
-//! `timed_wait` (a Unix datagram socket) until a notification, the
-//! deadline, or iceoryx2's "publisher left/died" event; the caller then
+//! once if a sample is waiting, otherwise blocks in `ppoll(2)` on the
+//! listener's descriptor (a Unix datagram socket) until a notification, the
+//! deadline, or iceoryx2's "publisher left/died" event, and then takes the
+//! events with the listener's non-blocking `try_wait`. (The listener's own
+//! `timed_wait` is a socket receive timeout: it ends on the kernel tick, up
+//! to ~8 ms late for sub-millisecond timeouts on a 250 Hz kernel, and blocks
+//! forever when the timeout rounds to zero; `ppoll` takes nanoseconds, so a
+//! 0.7 ms control loop can wait on a command up to its next deadline.) The caller then
 //! takes samples with [`Subscriber::try_receive`] (oldest first, for
 //! recorders) or [`Subscriber::receive_latest`] (newest, for control).
 //!
@@ -125,7 +130,7 @@ pub use messages::{
 };
 pub use port::{Publisher, SendReport, Subscriber, WaitOutcome};
 pub use session::{
-    CleanupReport, MAX_PREFIX_LEN, MAX_ROOT_PATH_LEN, NodeInfo, NodeScan, NodeStatus, Session,
-    SessionConfig, SignalHandling, SubscriberOptions, iceoryx2_prefix, remove_session_files,
-    session_files, validate_prefix,
+    CleanupReport, Delivery, MAX_PREFIX_LEN, MAX_ROOT_PATH_LEN, NodeInfo, NodeScan, NodeStatus,
+    Session, SessionConfig, SignalHandling, SubscriberOptions, iceoryx2_prefix,
+    remove_session_files, session_files, validate_prefix,
 };

@@ -8,7 +8,9 @@ use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::{Notifier, NotifierNotifyError};
 use iceoryx2::port::publisher::{Publisher as IoxPublisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
-use iceoryx2::prelude::{EventId, PortFactory as _, ipc};
+use iceoryx2::prelude::{
+    BackpressureStrategy, EventId, FileDescriptorBased as _, PortFactory as _, ipc,
+};
 use iceoryx2::service::port_factory::{
     event as event_factory, publish_subscribe as pubsub_factory,
 };
@@ -17,7 +19,7 @@ use crate::bounds::{Bounds, ReceiveStats, Validator};
 use crate::channel::Channel;
 use crate::error::{CreateError, ReceiveError, SendError, WaitError};
 use crate::messages::Message;
-use crate::session::{EVENT_PUBLISHER_DIED, EVENT_PUBLISHER_LEFT, EVENT_SAMPLE};
+use crate::session::{Delivery, EVENT_PUBLISHER_DIED, EVENT_PUBLISHER_LEFT, EVENT_SAMPLE};
 
 /// What a successful [`Publisher::send`] did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -60,17 +62,26 @@ impl<T: Message> Publisher<T> {
         channel: Channel,
         service: pubsub_factory::PortFactory<ipc::Service, T, ()>,
         event: event_factory::PortFactory<ipc::Service>,
+        delivery: Delivery,
     ) -> Result<Self, CreateError> {
-        let publisher = service.publisher_builder().create().map_err(|e| match e {
-            PublisherCreateError::ExceedsMaxSupportedPublishers => {
-                CreateError::ChannelBusy { channel }
-            }
-            e => CreateError::Port {
-                channel,
-                port: "publisher",
-                detail: format!("{e:?}"),
-            },
-        })?;
+        let strategy = match delivery {
+            Delivery::Latest => BackpressureStrategy::DiscardData,
+            Delivery::Lossless => BackpressureStrategy::RetryUntilDelivered,
+        };
+        let publisher = service
+            .publisher_builder()
+            .backpressure_strategy(strategy)
+            .create()
+            .map_err(|e| match e {
+                PublisherCreateError::ExceedsMaxSupportedPublishers => {
+                    CreateError::ChannelBusy { channel }
+                }
+                e => CreateError::Port {
+                    channel,
+                    port: "publisher",
+                    detail: format!("{e:?}"),
+                },
+            })?;
         let notifier = event
             .notifier_builder()
             .default_event_id(EventId::new(EVENT_SAMPLE))
@@ -282,16 +293,25 @@ impl<T: Message> Subscriber<T> {
             if now >= deadline {
                 return Ok(WaitOutcome::TimedOut);
             }
+            // Wait for the listener's socket to become readable with the
+            // exact remaining time: ppoll(2) takes nanoseconds, whereas the
+            // listener's own timed wait (a socket receive timeout) ends on
+            // the kernel's tick, up to ~8 ms late for sub-millisecond
+            // timeouts on this machine, and blocks forever when the remaining
+            // time rounds to zero.
+            match self.poll_listener(deadline - now) {
+                Ok(false) => continue, // deadline: re-checked above
+                Ok(true) => {}
+                Err(e) if e == libc::EINTR => return Ok(WaitOutcome::Interrupted),
+                Err(e) => return Err(wait_err(format!("ppoll: errno {e}"))),
+            }
             let mut left = false;
-            let r = self.listener.timed_wait(
-                |e| {
-                    let id = e.id.as_value();
-                    if id == EVENT_PUBLISHER_LEFT || id == EVENT_PUBLISHER_DIED {
-                        left = true;
-                    }
-                },
-                deadline - now,
-            );
+            let r = self.listener.try_wait(|e| {
+                let id = e.id.as_value();
+                if id == EVENT_PUBLISHER_LEFT || id == EVENT_PUBLISHER_DIED {
+                    left = true;
+                }
+            });
             match r {
                 Ok(_) => {}
                 Err(ListenerWaitError::InterruptSignal) => return Ok(WaitOutcome::Interrupted),
@@ -305,6 +325,31 @@ impl<T: Message> Subscriber<T> {
             {
                 return Ok(WaitOutcome::PublisherLeft);
             }
+        }
+    }
+
+    /// Waits until the listener's descriptor is readable (`Ok(true)`) or
+    /// `timeout` passes (`Ok(false)`); `Err(errno)` on failure (EINTR: a
+    /// signal).
+    fn poll_listener(&self, timeout: Duration) -> Result<bool, i32> {
+        // SAFETY: the descriptor is only read for this call, while the
+        // listener (which owns it) is borrowed; it is never stored or closed.
+        let fd = unsafe { self.listener.file_descriptor().native_handle() };
+        let mut pfd = libc::pollfd {
+            fd,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let ts = libc::timespec {
+            tv_sec: timeout.as_secs().min(i32::MAX as u64) as libc::time_t,
+            tv_nsec: timeout.subsec_nanos() as libc::c_long,
+        };
+        // SAFETY: one valid pollfd, a valid timespec, no signal mask.
+        let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, core::ptr::null()) };
+        if r < 0 {
+            Err(std::io::Error::last_os_error().raw_os_error().unwrap_or(0))
+        } else {
+            Ok(r > 0)
         }
     }
 

@@ -64,6 +64,24 @@ pub struct SessionConfig {
     pub node_name: String,
     /// Who handles termination signals.
     pub signal_handling: SignalHandling,
+    /// Delivery when a subscriber's buffer is full (every process of a
+    /// session must agree: iceoryx2 refuses to open a service otherwise).
+    pub delivery: Delivery,
+}
+
+/// What a publisher does when a subscriber's buffer is full.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Delivery {
+    /// Real time (default): the oldest sample is overwritten (safe
+    /// overflow) and the loss shows as a sequence gap; a publisher never
+    /// waits, so a slow recorder cannot stall the control loop.
+    #[default]
+    Latest,
+    /// Lockstep: no sample is ever dropped; a publisher waits until every
+    /// subscriber has room (iceoryx2 `RetryUntilDelivered`). Simulated time
+    /// then advances no faster than the slowest subscriber (the recorder)
+    /// drains. Every subscriber must drain what it subscribes to.
+    Lossless,
 }
 
 impl SessionConfig {
@@ -74,7 +92,14 @@ impl SessionConfig {
             root_path: None,
             node_name: String::new(),
             signal_handling: SignalHandling::Application,
+            delivery: Delivery::Latest,
         }
+    }
+
+    /// Sets the delivery policy.
+    pub fn delivery(mut self, value: Delivery) -> Self {
+        self.delivery = value;
+        self
     }
 
     /// Sets the node name.
@@ -248,6 +273,7 @@ pub struct Session {
     config: Config,
     prefix: String,
     signal_handling: SignalHandling,
+    delivery: Delivery,
 }
 
 impl Session {
@@ -304,6 +330,7 @@ impl Session {
             config,
             prefix: cfg.prefix.clone(),
             signal_handling: cfg.signal_handling,
+            delivery: cfg.delivery,
         })
     }
 
@@ -331,7 +358,7 @@ impl Session {
         check_payload::<T>(channel)?;
         let pubsub = self.pubsub::<T>(channel)?;
         let event = self.event(channel)?;
-        Publisher::create(channel, pubsub, event)
+        Publisher::create(channel, pubsub, event, self.delivery)
     }
 
     /// A subscriber of `T` on `channel`.
@@ -405,7 +432,7 @@ impl Session {
         self.node
             .service_builder(&name)
             .publish_subscribe::<T>()
-            .enable_safe_overflow(s.safe_overflow)
+            .enable_safe_overflow(s.safe_overflow && self.delivery == Delivery::Latest)
             .history_size(s.history_size)
             .subscriber_max_buffer_size(s.subscriber_max_buffer_size)
             .subscriber_max_borrowed_samples(s.subscriber_max_borrowed_samples)

@@ -10,6 +10,8 @@ mod heart_estimate_cmd;
 mod identify_cmd;
 mod plot;
 mod relaxation_cmd;
+mod replay_cmd;
+mod session_cmd;
 mod simulate_cmd;
 mod stability_cmd;
 
@@ -41,9 +43,16 @@ enum Command {
     /// Relaxation-test data: generate synthetic experiments.
     #[command(subcommand)]
     Relaxation(relaxation_cmd::Command),
+    /// Run a complete console session: every process (driver, tracker,
+    /// estimator, controller, console, recorder) as its own OS process over
+    /// iceoryx2, supervised, recorded to MCAP.
+    Session(session_cmd::Args),
     /// Heart-motion recordings: synthesise, convert CSV and MCAP.
     #[command(subcommand)]
     Heart(heart_cmd::Command),
+    /// Re-run a recorded session's control step on its recorded inputs and
+    /// compare the torques with the recorded ones (bitwise).
+    Replay(replay_cmd::Args),
 }
 
 fn main() -> ExitCode {
@@ -64,6 +73,8 @@ fn main() -> ExitCode {
         Command::Simulate(args) => simulate_cmd::run(args),
         Command::Stability(args) => stability_cmd::run(args),
         Command::Heart(cmd) => heart_cmd::run(cmd),
+        Command::Replay(args) => replay_cmd::run(args),
+        Command::Session(args) => session_cmd::run(args),
     };
     beatforce_app::finish("beatforce", result)
 }

@@ -1,8 +1,8 @@
 //! `beatforce simulate`: the paper's Section IV study, and beyond.
 
-use beatforce_app::TrackingArgs;
 use crate::plot::{AxisCurve, draw_xyz};
 use anyhow::{Context, Result, bail};
+use beatforce_app::TrackingArgs;
 use beatforce_control::LawKind;
 use beatforce_d2m2::D2m2;
 use beatforce_heart::HeartSource;

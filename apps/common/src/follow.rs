@@ -2,20 +2,28 @@
 
 use anyhow::{Context, Result};
 use beatforce_ipc::{
-    Channel, HEARTBEAT_PERIOD_NS, HeartbeatPublisher, JointState, ProcessKind, ProcessState,
-    Session, SessionConfig, SignalHandling, Subscriber, SubscriberOptions, WaitOutcome,
-    monotonic_now_ns,
+    Channel, Delivery, HEARTBEAT_PERIOD_NS, HeartbeatPublisher, JointState, ProcessKind,
+    ProcessState, Session, SessionConfig, SignalHandling, Subscriber, SubscriberOptions,
+    WaitOutcome, monotonic_now_ns,
 };
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// Opens the session `prefix` as node `node_name`, with the application
-/// (ctrlc) handling signals.
-pub fn open_session(prefix: &str, node_name: &str) -> Result<Session> {
+/// (ctrlc) handling signals. Every process of a `lockstep` session delivers
+/// losslessly (`Delivery::Lossless`: publishers wait for a full subscriber
+/// instead of overwriting, so the recorder misses nothing however fast
+/// simulated time runs); real-time sessions keep the newest sample.
+pub fn open_session(prefix: &str, node_name: &str, lockstep: bool) -> Result<Session> {
     Session::open(
         &SessionConfig::new(prefix)
             .node_name(node_name)
-            .signal_handling(SignalHandling::Application),
+            .signal_handling(SignalHandling::Application)
+            .delivery(if lockstep {
+                Delivery::Lossless
+            } else {
+                Delivery::Latest
+            }),
     )
     .with_context(|| format!("--prefix {prefix}"))
 }

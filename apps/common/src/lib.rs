@@ -16,10 +16,12 @@
 //! assert!(Timeouts::from_toml("tick_timeout = 1.0", "x.toml").is_err());
 //! ```
 
+mod control_loop;
 mod follow;
 mod report;
 mod tracking;
 
+pub use control_loop::{ControlLoop, DesiredForce, HeartFeed, TickInputs, TickOutput};
 pub use follow::{Beat, Tick, TickFollower, open_session};
 pub use report::{ChannelCounts, ProcessReport};
 pub use tracking::TrackingArgs;
@@ -183,14 +185,19 @@ mod tests {
 
     #[test]
     fn the_shipped_files_are_the_defaults() {
+        // The processes whose config file is exactly a `Timeouts`.
         for (name, text) in [
-            (
-                "d2m2-driver.toml",
-                include_str!("../../../config/d2m2-driver.toml"),
-            ),
             (
                 "force-controller.toml",
                 include_str!("../../../config/force-controller.toml"),
+            ),
+            (
+                "davinci-tracker.toml",
+                include_str!("../../../config/davinci-tracker.toml"),
+            ),
+            (
+                "heart-estimator.toml",
+                include_str!("../../../config/heart-estimator.toml"),
             ),
         ] {
             assert_eq!(

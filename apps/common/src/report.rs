@@ -62,7 +62,8 @@ impl ProcessReport {
 
     /// Records the receive counters of `channel`.
     pub fn received(&mut self, channel: Channel, stats: ReceiveStats) -> &mut Self {
-        self.received.insert(channel.name().to_owned(), stats.into());
+        self.received
+            .insert(channel.name().to_owned(), stats.into());
         self
     }
 

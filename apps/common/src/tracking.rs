@@ -66,4 +66,3 @@ impl TrackingArgs {
         estimator_by_name(&self.estimator, &config).context("estimator")
     }
 }
-

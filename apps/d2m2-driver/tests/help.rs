@@ -1,4 +1,5 @@
-//! `d2m2-driver --help` works and an unknown flag is refused with status 2.
+//! `d2m2-driver --help` works, an unknown flag or a bad config is refused
+//! with status 2, and a driver without a controller gives up cleanly.
 //!
 //! Besides what it checks, this package-level test makes `cargo test
 //! --workspace` build the `d2m2-driver` binary, which `tests/lockstep.rs`
@@ -18,14 +19,54 @@ fn help_and_unknown_flags() {
 }
 
 #[test]
-fn real_time_mode_is_refused_in_one_line() {
-    let exe = env!("CARGO_BIN_EXE_d2m2-driver");
-    let out = Command::new(exe)
-        .args(["--scenario", "paper-fig6"])
+fn a_bad_config_is_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("d2m2-driver.toml");
+    std::fs::write(&cfg, "hold_after_missed = 5000\n").unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_d2m2-driver"))
+        .args(["--scenario", "paper-fig6", "--prefix", "cfgbad"])
+        .arg("--config")
+        .arg(&cfg)
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(out.stdout.is_empty());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("--lockstep"), "{err}");
+    assert!(
+        err.contains("hold_after_missed = 5000 is out of range [0, 1000]"),
+        "{err}"
+    );
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+}
+
+#[test]
+fn real_time_without_a_controller_gives_up_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("d2m2-driver.toml");
+    std::fs::write(&cfg, "startup_timeout_s = 0.3\n").unwrap();
+    let prefix = format!("drh{}", std::process::id());
+    let out = Command::new(env!("CARGO_BIN_EXE_d2m2-driver"))
+        .args(["--scenario", "paper-fig6", "--prefix", &prefix])
+        .arg("--config")
+        .arg(&cfg)
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
+        .output()
+        .unwrap();
+    remove_session_files(&prefix);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(out.stdout.is_empty());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("no force controller"), "{err}");
+}
+
+fn remove_session_files(prefix: &str) {
+    let start = format!("bf-{prefix}-");
+    if let Ok(entries) = std::fs::read_dir("/dev/shm") {
+        for e in entries.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&start) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
 }

@@ -1,27 +1,75 @@
-//! `force-controller`: the force-control process. It builds the
-//! `ForceController` of a scenario with the simulator's own code
-//! (`beatforce_sim::build_controller`), and for each joint state of tick `n`
-//! (`d2m2/measured_js`), with the measured tip force (`d2m2/measured_cf`) and
-//! the heart motion (`heart/measured_cp`) of the same tick, runs one control
-//! step and publishes `JointTorqueCommand { answers_step: n }`
-//! (`d2m2/servo_jf`), clamped to the joint torque limits.
+//! `force-controller`: the force-control process. For each driver tick `n`
+//! it takes the joint state (`d2m2/measured_js`, the tick), the measured tip
+//! force of the same step (`d2m2/measured_cf`), the heart motion and the
+//! desired force, runs one step of `beatforce_app::ControlLoop` (the
+//! scenario's `ForceController` from `beatforce_sim::build_controller`, the
+//! same code `beatforce simulate` and `beatforce replay` run) and publishes
+//! `d2m2/servo_jf` (`JointTorqueCommand::new(s_n, n, τ).with_inputs(estimate
+//! seq, console seq)`, τ clamped to the torque limits) then
+//! `controller/operating_state` (`ControllerState`, stamped `s_n`).
 //!
-//! Lockstep: every stamp is the simulated instant `tick_ns(n)`; the heart
-//! truth of tick `n` is the one stamped `tick_ns(n)`. The run ends after the
-//! scenario's ticks, or when the driver leaves.
+//! # Inputs
 //!
-//! Exit status: 0 on success (and on SIGINT/SIGTERM), 2 on any error, with
-//! one line on stderr.
+//! * `--heart-input estimate` (default): `heart/estimate` from the
+//!   heart-estimator, extrapolated to `s_n` when older, faded in and out over
+//!   `--blend-s` while usable (converged, tracking not stale); `truth`: the
+//!   simulated plant's `heart/measured_cp` as is (as `beatforce simulate`
+//!   without `--heart-estimated`); `none`: no heart feed-forward.
+//! * `--desired-force console` (default): `console/setpoint_cp`'s desired
+//!   force (zero while the deadman is released or without a console
+//!   command); `scenario`: the scenario's command profile at `t_n`.
+//!
+//! # Lockstep (`--lockstep`)
+//!
+//! Tick `n` (stamps are the simulated instant `s_n = tick_ns(n)`): waits, in
+//! this order, for the joint state of step `n`, the tip force of step `n`,
+//! then (per input) the heart truth stamped `s_n`, the estimate stamped
+//! `s_n`, the console command stamped `s_n`. Older messages are skipped, a
+//! later one first is an error, and so is any wait longer than
+//! `tick_timeout_s` (`startup_timeout_s` for the first joint state). With
+//! `--heart-input truth --desired-force scenario` this reproduces
+//! `beatforce simulate` exactly. Ends after the scenario's ticks or when the
+//! driver leaves.
+//!
+//! # Real time (default)
+//!
+//! Each tick takes the newest joint state, and the tip force of the same
+//! step (waiting at most 200 µs for it; otherwise the tick is skipped and
+//! counted in `skipped_ticks`). It then takes the newest valid heart
+//! message and console command that arrived, if any; the last valid ones are
+//! kept across ticks (the subscribers reject messages older than their
+//! channel's deadline on arrival).
+//!
+//! **Input-age policy** (both modes, applied inside `ControlLoop` against
+//! the joint state's stamp, so a replay applies the same rule): an estimate
+//! older than 5 ms (the `heart/estimate` deadline) is absent (not usable: its
+//! feed-forward fades out over `--blend-s`, fault bit `HEART_ESTIMATE`); a
+//! console command older than 50 ms (the `console/setpoint_cp` deadline) is
+//! absent (desired force zero, fault bit `CONSOLE`). The run ends when the
+//! driver leaves; no joint state within `tick_timeout_s` (after the first,
+//! `startup_timeout_s` before it) is an error.
+//!
+//! # Exit
+//!
+//! On SIGINT/SIGTERM and at the session's end: exit 0 and one
+//! `ProcessReport` JSON line on stdout (published `d2m2/servo_jf`,
+//! `controller/operating_state`, heartbeat; received joint state, tip force,
+//! heart and console channels; details `ticks`, `skipped_ticks`, `law`,
+//! `guard_tripped_at_step`, `saturated_ticks`, `model_faults`). Any error:
+//! exit 2, one line on stderr.
 
 use anyhow::{Context, Result, bail};
-use beatforce_app::{SessionArgs, Timeouts};
-use beatforce_control::{ControllerInput, HeartInput, LawKind};
-use beatforce_d2m2::{D2m2, Vector3, Vector5};
-use beatforce_ipc::{
-    Channel, HeartTruth, JointState, JointTorqueCommand, Message, Session, SessionConfig,
-    SignalHandling, Subscriber, SubscriberOptions, TipWrench, WaitOutcome,
+use beatforce_app::{
+    Beat, ControlLoop, DesiredForce, HeartFeed, ProcessReport, SessionArgs, Tick, TickFollower,
+    TickInputs, Timeouts,
 };
-use beatforce_sim::{build_controller, contact_origin_m, tick_ns, tick_time_s};
+use beatforce_control::LawKind;
+use beatforce_d2m2::D2m2;
+use beatforce_ipc::{
+    Channel, ConsoleCommand, ControllerState, HeartEstimate, HeartTruth, JointState,
+    JointTorqueCommand, Message, ProcessKind, ProcessState, Publisher, Subscriber,
+    SubscriberOptions, TipWrench, WaitOutcome, fault, monotonic_now_ns,
+};
 use clap::Parser;
 use core::cmp::Ordering as Cmp;
 use std::path::PathBuf;
@@ -29,8 +77,8 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-/// force-controller: the force-control law of a scenario, lockstep with the
-/// D2M2 driver over iceoryx2.
+/// force-controller: the force-control law of a scenario between the D2M2
+/// driver, the heart estimator and the console, over iceoryx2.
 ///
 /// Exit status: 0 on success, 2 on any failure (one line on stderr).
 #[derive(Parser)]
@@ -42,6 +90,18 @@ struct Cli {
     /// simulate`), paper, paper-eq11, elastic, pi.
     #[arg(long)]
     controller: Option<String>,
+    /// Heart motion fed forward: the estimator's `heart/estimate`, the
+    /// simulated plant's truth `heart/measured_cp`, or none.
+    #[arg(long, value_enum, default_value_t = HeartFeed::Estimate)]
+    heart_input: HeartFeed,
+    /// Desired contact force: the console's `console/setpoint_cp`, or the
+    /// scenario's command profile.
+    #[arg(long, value_enum, default_value_t = DesiredForce::Console)]
+    desired_force: DesiredForce,
+    /// Time over which the estimate's feed-forward fades in once usable (and
+    /// out once not), s, (0, 10].
+    #[arg(long, default_value_t = 0.25)]
+    blend_s: f64,
     /// Controller settings (TOML, see config/force-controller.toml);
     /// default: the built-in values, equal to that file's.
     #[arg(long, value_name = "PATH")]
@@ -51,7 +111,7 @@ struct Cli {
 /// How waiting for one tick's message ended.
 enum Got<T> {
     Message(T),
-    /// The driver is gone (or never came, for `PublisherLeft` at start-up).
+    /// Its publisher is gone.
     Left,
     /// SIGINT/SIGTERM.
     Stopped,
@@ -59,12 +119,13 @@ enum Got<T> {
 
 /// Waits until `sub` delivers the message that `order` says is this tick's
 /// (`Equal`); older ones (`Less`) are skipped, a newer one is an error.
-/// `now_ns` is the simulated instant the samples are validated at.
+/// `now_ns` is the simulated instant the samples are validated at. Beats
+/// while waiting.
 fn wait_for<T: Message>(
     sub: &mut Subscriber<T>,
     now_ns: u64,
     deadline: Instant,
-    stop: &AtomicBool,
+    ctx: &mut Ctx<'_>,
     what: &str,
     order: impl Fn(&T) -> Cmp,
 ) -> Result<Got<T>> {
@@ -76,9 +137,10 @@ fn wait_for<T: Message>(
                 Cmp::Greater => bail!("{what}: a message of a later tick arrived first"),
             }
         }
-        if stop.load(Ordering::SeqCst) {
+        if ctx.stop.load(Ordering::SeqCst) {
             return Ok(Got::Stopped);
         }
+        ctx.beat.tick(ctx.beat_state)?;
         let now = Instant::now();
         if now >= deadline {
             bail!("{what}: nothing within the timeout");
@@ -88,6 +150,31 @@ fn wait_for<T: Message>(
             WaitOutcome::PublisherLeft => return Ok(Got::Left),
         }
     }
+}
+
+/// What the waiting helpers share.
+struct Ctx<'a> {
+    stop: &'a AtomicBool,
+    beat: Beat,
+    beat_state: ProcessState,
+}
+
+/// The process's ports.
+struct Ports {
+    ticks: TickFollower,
+    cf: Subscriber<TipWrench>,
+    truth: Option<Subscriber<HeartTruth>>,
+    estimate: Option<Subscriber<HeartEstimate>>,
+    console: Option<Subscriber<ConsoleCommand>>,
+    jf: Publisher<JointTorqueCommand>,
+    state: Publisher<ControllerState>,
+}
+
+/// How the loop ended.
+#[derive(Default)]
+struct Ending {
+    interrupted: bool,
+    skipped_ticks: u64,
 }
 
 fn run(cli: &Cli) -> Result<()> {
@@ -103,88 +190,302 @@ fn run(cli: &Cli) -> Result<()> {
     scenario.validate("command line")?;
     let stop = beatforce_app::stop_on_signal()?;
     let robot = D2m2::default_model().context("robot model")?;
-    let controller = build_controller(&scenario, &robot).context("cannot build the controller")?;
-    let origin = contact_origin_m(&robot);
-    let mut state = controller.initial_state();
-    let steps = (scenario.duration_s / scenario.control_period_s).round() as usize;
+    let mut control = ControlLoop::new(
+        &scenario,
+        &robot,
+        cli.heart_input,
+        cli.desired_force,
+        cli.blend_s,
+    )?;
+    let lockstep = cli.session.lockstep;
+    let period_ns = beatforce_sim::tick_ns(&scenario, 1);
+    let steps = (scenario.duration_s / scenario.control_period_s).round() as u64;
 
-    let session = Session::open(
-        &SessionConfig::new(cli.session.prefix.as_str())
-            .node_name("force_controller")
-            .signal_handling(SignalHandling::Application),
-    )
-    .with_context(|| format!("--prefix {}", cli.session.prefix))?;
-    // Subscribers before the publisher: once the driver sees the torque
+    let session = beatforce_app::open_session(
+        &cli.session.prefix,
+        "force_controller",
+        cli.session.lockstep,
+    )?;
+    let beat = Beat::new(&session, ProcessKind::ForceController)?;
+    // Subscribers before the publishers: once the driver sees the torque
     // publisher, every subscriber is there.
-    let opts = SubscriberOptions::new();
-    let mut js_sub = session.subscriber::<JointState>(Channel::D2m2MeasuredJs, opts)?;
-    let mut cf_sub = session.subscriber::<TipWrench>(Channel::D2m2MeasuredCf, opts)?;
-    let mut heart_sub = session.subscriber::<HeartTruth>(Channel::HeartMeasuredCp, opts)?;
-    let mut jf_pub = session.publisher::<JointTorqueCommand>(Channel::D2m2ServoJf)?;
+    let opts = if lockstep {
+        SubscriberOptions::new().buffer_size(8)
+    } else {
+        SubscriberOptions::new()
+    };
+    let mut ports = Ports {
+        ticks: TickFollower::new(&session, lockstep, period_ns)?,
+        cf: session.subscriber(Channel::D2m2MeasuredCf, opts)?,
+        truth: match cli.heart_input {
+            HeartFeed::Truth => Some(session.subscriber(Channel::HeartMeasuredCp, opts)?),
+            _ => None,
+        },
+        estimate: match cli.heart_input {
+            HeartFeed::Estimate => Some(session.subscriber(Channel::HeartEstimate, opts)?),
+            _ => None,
+        },
+        console: match cli.desired_force {
+            DesiredForce::Console => Some(session.subscriber(Channel::ConsoleSetpointCp, opts)?),
+            DesiredForce::Scenario => None,
+        },
+        jf: session.publisher(Channel::D2m2ServoJf)?,
+        state: session.publisher(Channel::ControllerOperatingState)?,
+    };
+    let mut ctx = Ctx {
+        stop: &stop,
+        beat,
+        beat_state: ProcessState::Running,
+    };
+    ctx.beat.now(ProcessState::Running)?;
     tracing::info!(
         prefix = %cli.session.prefix,
         scenario = %scenario.name,
-        law = scenario.law().name(),
-        steps,
+        law = control.law(),
+        heart_input = ?cli.heart_input,
+        desired_force = ?cli.desired_force,
+        lockstep,
         "waiting for the driver"
     );
 
-    let mut deadline = Instant::now() + Duration::from_secs_f64(cfg.startup_timeout_s);
-    let tick_timeout = Duration::from_secs_f64(cfg.tick_timeout_s);
-    let mut done = 0usize;
-    for n in 0..steps {
-        let ns = tick_ns(&scenario, n);
-        let step = n as u64;
-        let js = match wait_for(&mut js_sub, ns, deadline, &stop, "joint state", |m| {
-            m.step.cmp(&step)
-        })? {
-            Got::Message(m) => m,
-            Got::Left => break,
-            Got::Stopped => {
-                tracing::info!(tick = n, "interrupted");
-                return Ok(());
-            }
-        };
-        deadline = Instant::now() + tick_timeout;
-        let cf = match wait_for(&mut cf_sub, ns, deadline, &stop, "tip force", |m| {
-            m.step.cmp(&step)
-        })? {
-            Got::Message(m) => m,
-            Got::Left => break,
-            Got::Stopped => return Ok(()),
-        };
-        let heart = match wait_for(&mut heart_sub, ns, deadline, &stop, "heart motion", |m| {
-            m.stamp.capture_ns.cmp(&ns)
-        })? {
-            Got::Message(m) => m,
-            Got::Left => break,
-            Got::Stopped => return Ok(()),
-        };
-        let input = ControllerInput {
-            q_rad: Vector5::from(js.q_rad),
-            qd_rad_s: Vector5::from(js.qd_rad_s),
-            tip_force_n: Vector3::from(cf.force_n),
-            heart: HeartInput {
-                displacement_m: Vector3::from(heart.x_m),
-                velocity_m_s: Vector3::from(heart.xd_m_s),
-                acceleration_m_s2: Vector3::from(heart.xdd_m_s2),
-            },
-            contact_origin_m: origin,
-            force_desired_n: Vector3::from(scenario.force_desired_n(tick_time_s(&scenario, n))),
-        };
-        let out = controller.step(&mut state, &input);
-        let tau = controller.robot().clamp_torque(&out.tau_nm);
-        jf_pub
-            .send(&JointTorqueCommand::new(ns, step, tau.into()))
-            .with_context(|| format!("tick {n}"))?;
-        done = n + 1;
-    }
-    if done < steps {
-        tracing::info!(ticks = done, "the driver left before the end");
+    let result = if lockstep {
+        run_lockstep(&cfg, steps, &mut ports, &mut control, &mut ctx)
     } else {
-        tracing::info!(ticks = done, "done");
+        run_real_time(&cfg, &mut ports, &mut control, &mut ctx)
+    };
+    ctx.beat.goodbye();
+    let ending = result?;
+    tracing::info!(
+        ticks = control.ticks(),
+        skipped = ending.skipped_ticks,
+        interrupted = ending.interrupted,
+        "done"
+    );
+
+    let mut report = ProcessReport::new("force-controller");
+    report
+        .published(Channel::D2m2ServoJf, ports.jf.sent())
+        .published(Channel::ControllerOperatingState, ports.state.sent())
+        .published(ctx.beat.channel(), ctx.beat.sent())
+        .received(Channel::D2m2MeasuredJs, ports.ticks.stats())
+        .received(Channel::D2m2MeasuredCf, ports.cf.stats());
+    if let Some(s) = &ports.truth {
+        report.received(s.channel(), s.stats());
+    }
+    if let Some(s) = &ports.estimate {
+        report.received(s.channel(), s.stats());
+    }
+    if let Some(s) = &ports.console {
+        report.received(s.channel(), s.stats());
+    }
+    report.interrupted = ending.interrupted;
+    report.details = serde_json::json!({
+        "ticks": control.ticks(),
+        "skipped_ticks": ending.skipped_ticks,
+        "law": control.law(),
+        "guard_tripped_at_step": control.guard_tripped_at_step(),
+        "saturated_ticks": control.saturated_ticks(),
+        "model_faults": control.model_faults(),
+    });
+    report.print()
+}
+
+/// Publishes the tick's command, then its state; beats (degraded while the
+/// guard is latched or the model failed).
+fn publish(ports: &mut Ports, ctx: &mut Ctx<'_>, out: &beatforce_app::TickOutput) -> Result<()> {
+    let step = out.command.answers_step;
+    ports
+        .jf
+        .send(&out.command)
+        .with_context(|| format!("tick {step}: d2m2/servo_jf"))?;
+    ports
+        .state
+        .send(&out.state)
+        .with_context(|| format!("tick {step}: controller/operating_state"))?;
+    ctx.beat_state = if out.state.fault_bits & (fault::FORCE_GUARD | fault::JOINT_STATE) != 0 {
+        ProcessState::Degraded
+    } else {
+        ProcessState::Running
+    };
+    ctx.beat.tick(ctx.beat_state)?;
+    Ok(())
+}
+
+/// The next tick from the follower, beating every ≤ 50 ms while waiting.
+/// `None`: the session is over (driver left) or a signal arrived
+/// (`interrupted` set).
+fn next_tick(
+    ports: &mut Ports,
+    ctx: &mut Ctx<'_>,
+    deadline: Instant,
+    timeout_s: f64,
+    ending: &mut Ending,
+) -> Result<Option<JointState>> {
+    loop {
+        let now = Instant::now();
+        let slice = deadline
+            .saturating_duration_since(now)
+            .min(Duration::from_millis(50));
+        match ports.ticks.next(ctx.stop, slice)? {
+            Tick::State(js) => return Ok(Some(js)),
+            Tick::Ended => return Ok(None),
+            Tick::Stopped => {
+                ending.interrupted = true;
+                return Ok(None);
+            }
+            Tick::Idle => {
+                ctx.beat.tick(ctx.beat_state)?;
+                if Instant::now() >= deadline {
+                    bail!("joint state: nothing from the driver within {timeout_s} s");
+                }
+            }
+        }
+    }
+}
+
+/// Whether a lockstep wait for a peer's message ended the run (`Left` with
+/// the driver gone, or a signal); a peer other than the driver leaving while
+/// the driver is there is an error.
+fn peer_gone<T>(got: Got<T>, ports: &Ports, what: &str, ending: &mut Ending) -> Result<Option<T>> {
+    match got {
+        Got::Message(m) => Ok(Some(m)),
+        Got::Stopped => {
+            ending.interrupted = true;
+            Ok(None)
+        }
+        Got::Left if !ports.ticks.driver_connected() => Ok(None),
+        Got::Left => bail!("{what}: its publisher left while the driver runs"),
+    }
+}
+
+fn run_lockstep(
+    cfg: &Timeouts,
+    steps: u64,
+    ports: &mut Ports,
+    control: &mut ControlLoop,
+    ctx: &mut Ctx<'_>,
+) -> Result<Ending> {
+    let mut ending = Ending::default();
+    let tick_timeout = Duration::from_secs_f64(cfg.tick_timeout_s);
+    let mut deadline = Instant::now() + Duration::from_secs_f64(cfg.startup_timeout_s);
+    let mut timeout_s = cfg.startup_timeout_s;
+    for n in 0..steps {
+        let Some(js) = next_tick(ports, ctx, deadline, timeout_s, &mut ending)? else {
+            break;
+        };
+        let s_n = js.stamp.capture_ns;
+        deadline = Instant::now() + tick_timeout;
+        timeout_s = cfg.tick_timeout_s;
+        let got = wait_for(&mut ports.cf, s_n, deadline, ctx, "tip force", |m| {
+            m.step.cmp(&n)
+        })?;
+        let Some(cf) = peer_gone(got, ports, "tip force", &mut ending)? else {
+            break;
+        };
+        let at_s_n = |stamp: beatforce_ipc::Stamp| stamp.capture_ns.cmp(&s_n);
+        let mut truth = None;
+        if let Some(sub) = ports.truth.as_mut() {
+            let got = wait_for(sub, s_n, deadline, ctx, "heart truth", |m| at_s_n(m.stamp))?;
+            match peer_gone(got, ports, "heart truth", &mut ending)? {
+                Some(m) => truth = Some(m),
+                None => break,
+            }
+        }
+        let mut estimate = None;
+        if let Some(sub) = ports.estimate.as_mut() {
+            let got = wait_for(sub, s_n, deadline, ctx, "heart estimate", |m| {
+                at_s_n(m.stamp)
+            })?;
+            match peer_gone(got, ports, "heart estimate", &mut ending)? {
+                Some(m) => estimate = Some(m),
+                None => break,
+            }
+        }
+        let mut console = None;
+        if let Some(sub) = ports.console.as_mut() {
+            let got = wait_for(sub, s_n, deadline, ctx, "console command", |m| {
+                at_s_n(m.stamp)
+            })?;
+            match peer_gone(got, ports, "console command", &mut ending)? {
+                Some(m) => console = Some(m),
+                None => break,
+            }
+        }
+        let out = control.step(&TickInputs {
+            js: &js,
+            cf: &cf,
+            truth: truth.as_ref(),
+            estimate: estimate.as_ref(),
+            console: console.as_ref(),
+        });
+        publish(ports, ctx, &out)?;
+    }
+    Ok(ending)
+}
+
+/// The newest valid message of `sub`, if one arrived, replaces `last`.
+fn refresh<T: Message>(sub: Option<&mut Subscriber<T>>, last: &mut Option<T>) -> Result<()> {
+    if let Some(sub) = sub
+        && let Some(m) = sub.receive_latest(monotonic_now_ns())?
+    {
+        *last = Some(m);
     }
     Ok(())
+}
+
+/// How long a real-time tick waits for the tip force of its step.
+const CF_WAIT: Duration = Duration::from_micros(200);
+
+fn run_real_time(
+    cfg: &Timeouts,
+    ports: &mut Ports,
+    control: &mut ControlLoop,
+    ctx: &mut Ctx<'_>,
+) -> Result<Ending> {
+    let mut ending = Ending::default();
+    let tick_timeout = Duration::from_secs_f64(cfg.tick_timeout_s);
+    let mut deadline = Instant::now() + Duration::from_secs_f64(cfg.startup_timeout_s);
+    let mut timeout_s = cfg.startup_timeout_s;
+    let mut cf: Option<TipWrench> = None;
+    let mut truth: Option<HeartTruth> = None;
+    let mut estimate: Option<HeartEstimate> = None;
+    let mut console: Option<ConsoleCommand> = None;
+    loop {
+        let Some(js) = next_tick(ports, ctx, deadline, timeout_s, &mut ending)? else {
+            break;
+        };
+        deadline = Instant::now() + tick_timeout;
+        timeout_s = cfg.tick_timeout_s;
+        refresh(Some(&mut ports.cf), &mut cf)?;
+        if cf.is_none_or(|c| c.step < js.step) {
+            // The driver publishes the force before the joint state: this
+            // is a rare race; wait briefly for the matching one.
+            let until = Instant::now() + CF_WAIT;
+            while cf.is_none_or(|c| c.step < js.step) && Instant::now() < until {
+                match ports.cf.wait_until(until)? {
+                    WaitOutcome::Ready => refresh(Some(&mut ports.cf), &mut cf)?,
+                    _ => break,
+                }
+            }
+        }
+        let Some(cf_n) = cf.filter(|c| c.step == js.step) else {
+            ending.skipped_ticks += 1;
+            tracing::debug!(step = js.step, "no tip force of this step: tick skipped");
+            continue;
+        };
+        refresh(ports.truth.as_mut(), &mut truth)?;
+        refresh(ports.estimate.as_mut(), &mut estimate)?;
+        refresh(ports.console.as_mut(), &mut console)?;
+        let out = control.step(&TickInputs {
+            js: &js,
+            cf: &cf_n,
+            truth: truth.as_ref(),
+            estimate: estimate.as_ref(),
+            console: console.as_ref(),
+        });
+        publish(ports, ctx, &out)?;
+    }
+    Ok(ending)
 }
 
 fn main() -> ExitCode {

@@ -1,0 +1,731 @@
+//! `beatforce session`: a complete console session, one OS process per job,
+//! supervised.
+//!
+//! Start order: recorder, force-controller, heart-estimator, davinci-tracker,
+//! console, and the d2m2-driver last; each process is started only once the
+//! one before has said `Running` on its heartbeat (every port of it exists),
+//! so the driver's first tick reaches every subscriber and the recorder
+//! misses nothing. The driver ends the session after its ticks; the others
+//! follow (they see its publisher leave); the recorder is stopped last
+//! (SIGINT) and finishes its file. Ctrl-C (or SIGTERM) of the session stops
+//! the driver first and then the others the same way. Children run in their
+//! own process group, so a terminal's Ctrl-C reaches only this supervisor,
+//! which orders the shutdown. Any process that dies early fails the session
+//! (exit 2), after every other process has been stopped.
+//!
+//! Afterwards the session prefix's iceoryx2 files are removed (iceoryx2
+//! keeps one segment per prefix by design) and checked to be gone.
+
+use anyhow::{Context, Result, bail};
+use beatforce_app::ProcessReport;
+use beatforce_ipc::{
+    Channel, Heartbeat, ProcessKind, ProcessState, Subscriber, SubscriberOptions, WaitOutcome,
+};
+use serde::Deserialize;
+use serde_json::{Value, json};
+use std::collections::BTreeMap;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// The nice value of every process but the driver and the controller.
+const FOLLOWER_NICE: libc::c_int = 10;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Session settings (TOML).
+    #[arg(long, default_value = "config/session.toml", value_name = "PATH")]
+    pub config: PathBuf,
+    /// Duration, s (overrides the file's): simulated time, which is
+    /// wall-clock time unless --lockstep.
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// The MCAP recording (overrides the file's `out`).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub out: Option<PathBuf>,
+    /// Lockstep: the driver advances simulated time only when the command
+    /// of each tick has arrived (reproduces `beatforce simulate`).
+    #[arg(long)]
+    pub lockstep: bool,
+    /// iceoryx2 prefix of this session (a-z, 0-9, _; default `s<pid>`, so
+    /// sessions side by side never collide).
+    #[arg(long)]
+    pub prefix: Option<String>,
+    /// Print exactly one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `config/session.toml`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SessionFile {
+    scenario: String,
+    heart: String,
+    duration_s: f64,
+    out: PathBuf,
+    controller: String,
+    heart_input: String,
+    console_script: String,
+    tracking: TrackingFile,
+    supervisor: SupervisorFile,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TrackingFile {
+    estimator: String,
+    rate_hz: f64,
+    latency_ms: f64,
+    dropout: f64,
+    blend_s: f64,
+    noise_mm: Option<f64>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SupervisorFile {
+    startup_timeout_s: f64,
+    shutdown_timeout_s: f64,
+}
+
+impl SessionFile {
+    fn parse(text: &str, file: &str) -> Result<Self> {
+        let s: Self = toml::from_str(text).map_err(|e| {
+            anyhow::anyhow!(
+                "{file}: {}",
+                e.to_string()
+                    .split_whitespace()
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            )
+        })?;
+        let range = |key: &str, v: f64, lo: f64, hi: f64| -> Result<()> {
+            if !(v.is_finite() && v > lo && v <= hi) {
+                bail!("{file}: {key} = {v} is out of range ({lo}, {hi}]");
+            }
+            Ok(())
+        };
+        range("duration_s", s.duration_s, 0.0, 3600.0)?;
+        range(
+            "supervisor.startup_timeout_s",
+            s.supervisor.startup_timeout_s,
+            0.0,
+            600.0,
+        )?;
+        range(
+            "supervisor.shutdown_timeout_s",
+            s.supervisor.shutdown_timeout_s,
+            0.0,
+            600.0,
+        )?;
+        if !["estimate", "truth", "none"].contains(&s.heart_input.as_str()) {
+            bail!(
+                "{file}: heart_input = {:?}: allowed estimate, truth, none",
+                s.heart_input
+            );
+        }
+        if beatforce_control::LawKind::from_name(&s.controller).is_none() {
+            bail!(
+                "{file}: controller = {:?}: allowed kb-dob, paper, paper-eq11, elastic, pi",
+                s.controller
+            );
+        }
+        Ok(s)
+    }
+
+    fn load(path: &Path) -> Result<Self> {
+        let shown = path.display().to_string();
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("{shown}: cannot read"))?;
+        Self::parse(&text, &shown)
+    }
+}
+
+/// One child process of the session.
+struct Proc {
+    name: &'static str,
+    kind: ProcessKind,
+    child: Option<Child>,
+    pid: u32,
+    status: Option<ExitStatus>,
+    report: Option<ProcessReport>,
+    /// Set when the supervisor had to SIGKILL it.
+    killed: bool,
+}
+
+impl Proc {
+    /// Reaps the child if it has exited; true when it has.
+    fn poll(&mut self) -> Result<bool> {
+        if self.status.is_some() {
+            return Ok(true);
+        }
+        let Some(child) = self.child.as_mut() else {
+            return Ok(true);
+        };
+        match child
+            .try_wait()
+            .with_context(|| format!("wait for {}", self.name))?
+        {
+            Some(status) => {
+                self.status = Some(status);
+                let mut out = String::new();
+                if let Some(mut stdout) = child.stdout.take() {
+                    let _ = stdout.read_to_string(&mut out);
+                }
+                self.report = out
+                    .lines()
+                    .rev()
+                    .find_map(|l| serde_json::from_str::<ProcessReport>(l).ok());
+                Ok(true)
+            }
+            None => Ok(false),
+        }
+    }
+
+    fn signal(&self, sig: libc::c_int) {
+        if self.status.is_none() {
+            // SAFETY: kill(2) on a pid we spawned and have not reaped yet
+            // (so it cannot have been reused); no memory is involved.
+            unsafe {
+                libc::kill(self.pid as libc::pid_t, sig);
+            }
+        }
+    }
+
+    /// Waits up to `timeout` for it to exit; SIGKILLs it after that.
+    fn wait_or_kill(&mut self, timeout: Duration) -> Result<()> {
+        let end = Instant::now() + timeout;
+        while !self.poll()? {
+            if Instant::now() >= end {
+                tracing::warn!(process = self.name, "did not exit in time: killing it");
+                self.signal(libc::SIGKILL);
+                self.killed = true;
+                if let Some(c) = self.child.as_mut() {
+                    let _ = c.wait();
+                }
+                let _ = self.poll();
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        Ok(())
+    }
+
+    fn failed(&self) -> bool {
+        self.killed || self.status.is_some_and(|s| !s.success())
+    }
+}
+
+fn binary(name: &str) -> Result<PathBuf> {
+    let me = std::env::current_exe().context("cannot locate the beatforce executable")?;
+    let path = me.with_file_name(name);
+    if !path.is_file() {
+        bail!(
+            "{}: not found next to beatforce (build the workspace: cargo build --release --workspace)",
+            path.display()
+        );
+    }
+    Ok(path)
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let mut cfg = SessionFile::load(&args.config)?;
+    if let Some(d) = args.duration {
+        if !(d.is_finite() && d > 0.0 && d <= 3600.0) {
+            bail!("--duration {d}: out of range (0, 3600]");
+        }
+        cfg.duration_s = d;
+    }
+    let out = args.out.clone().unwrap_or_else(|| cfg.out.clone());
+    let prefix = args
+        .prefix
+        .clone()
+        .unwrap_or_else(|| format!("s{}", std::process::id()));
+    beatforce_ipc::validate_prefix(&prefix).with_context(|| format!("--prefix {prefix}"))?;
+    // The scenario must load here, with the processes' own loader, so a bad
+    // name fails before anything starts.
+    beatforce_sim::Scenario::load(&cfg.scenario)
+        .with_context(|| format!("{}: scenario", args.config.display()))?;
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("--out {}: cannot create its directory", out.display()))?;
+    }
+    if !beatforce_ipc::session_files(&prefix, None).is_empty() {
+        bail!("--prefix {prefix}: a session with this prefix exists (or left files behind)");
+    }
+    beatforce_app::init_logging();
+    let stop = beatforce_app::stop_on_signal()?;
+
+    let duration = format!("{}", cfg.duration_s);
+    let mut common: Vec<String> = [
+        "--scenario",
+        &cfg.scenario,
+        "--prefix",
+        &prefix,
+        "--duration",
+        &duration,
+        "--heart",
+        &cfg.heart,
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    if args.lockstep {
+        common.push("--lockstep".into());
+    }
+    let t = &cfg.tracking;
+    let mut tracking: Vec<String> = vec![
+        "--estimator".into(),
+        t.estimator.clone(),
+        "--rate-hz".into(),
+        t.rate_hz.to_string(),
+        "--latency-ms".into(),
+        t.latency_ms.to_string(),
+        "--dropout".into(),
+        t.dropout.to_string(),
+        "--blend-s".into(),
+        t.blend_s.to_string(),
+    ];
+    if let Some(n) = t.noise_mm {
+        tracking.extend(["--noise-mm".into(), n.to_string()]);
+    }
+    let with = |extra: &[&str]| -> Vec<String> {
+        let mut v = common.clone();
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let out_s = out.display().to_string();
+    let mut recorder_args = with(&[
+        "--controller",
+        &cfg.controller,
+        "--heart-input",
+        &cfg.heart_input,
+        "--desired-force",
+        "console",
+        "--out",
+        &out_s,
+    ]);
+    recorder_args.extend(tracking.iter().cloned());
+    let mut estimator_args = with(&[]);
+    estimator_args.extend(tracking.iter().cloned());
+    let mut tracker_args = with(&[]);
+    tracker_args.extend(tracking.iter().cloned());
+    let plan: Vec<(&'static str, ProcessKind, Vec<String>)> = vec![
+        ("recorder", ProcessKind::Recorder, recorder_args),
+        (
+            "force-controller",
+            ProcessKind::ForceController,
+            with(&[
+                "--controller",
+                &cfg.controller,
+                "--heart-input",
+                &cfg.heart_input,
+                "--desired-force",
+                "console",
+                "--blend-s",
+                &t.blend_s.to_string(),
+            ]),
+        ),
+        (
+            "heart-estimator",
+            ProcessKind::HeartEstimator,
+            estimator_args,
+        ),
+        ("davinci-tracker", ProcessKind::DavinciTracker, tracker_args),
+        (
+            "console",
+            ProcessKind::Console,
+            with(&["--script", &cfg.console_script]),
+        ),
+        ("d2m2-driver", ProcessKind::D2m2Driver, with(&[])),
+    ];
+    let binaries = plan
+        .iter()
+        .map(|(name, _, _)| binary(name))
+        .collect::<Result<Vec<_>>>()?;
+
+    let started = Instant::now();
+    let mut procs: Vec<Proc> = Vec::new();
+    let outcome = supervise(&args, &cfg, &prefix, &plan, &binaries, &stop, &mut procs);
+    // Whatever happened: stop every process still running, in order.
+    shutdown(&mut procs, &cfg)?;
+    let wall_s = started.elapsed().as_secs_f64();
+    let failures = beatforce_ipc::remove_session_files(&prefix, None);
+    let leftovers = beatforce_ipc::session_files(&prefix, None);
+    outcome?;
+
+    let failed: Vec<&str> = procs
+        .iter()
+        .filter(|p| p.failed())
+        .map(|p| p.name)
+        .collect();
+    let summary = summarize(
+        &procs,
+        &out,
+        &prefix,
+        args.lockstep,
+        stop.load(Ordering::SeqCst),
+    );
+    let summary = match summary {
+        Value::Object(mut m) => {
+            m.insert("wall_s".into(), json!(wall_s));
+            m.insert("iceoryx2_leftovers".into(), json!(leftovers.len()));
+            Value::Object(m)
+        }
+        v => v,
+    };
+    if !failures.is_empty() {
+        tracing::warn!(?failures, "could not remove some session files");
+    }
+    if !failed.is_empty() {
+        bail!("session failed: {} exited with an error", failed.join(", "));
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        print_text(&summary);
+    }
+    Ok(())
+}
+
+/// Starts the processes in order and waits for the session to end.
+fn supervise(
+    args: &Args,
+    cfg: &SessionFile,
+    prefix: &str,
+    plan: &[(&'static str, ProcessKind, Vec<String>)],
+    binaries: &[PathBuf],
+    stop: &AtomicBool,
+    procs: &mut Vec<Proc>,
+) -> Result<()> {
+    let session = beatforce_app::open_session(prefix, "supervisor", args.lockstep)?;
+    let startup = Duration::from_secs_f64(cfg.supervisor.startup_timeout_s);
+    for ((name, kind, flags), bin) in plan.iter().zip(binaries) {
+        if stop.load(Ordering::SeqCst) {
+            return Ok(());
+        }
+        let mut beats: Subscriber<Heartbeat> = session.subscriber(
+            Channel::Heartbeat(*kind),
+            SubscriberOptions::new().buffer_size(16),
+        )?;
+        let mut cmd = Command::new(bin);
+        cmd.args(flags)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit());
+        if std::env::var_os("RUST_LOG").is_none() {
+            cmd.env("RUST_LOG", "warn");
+        }
+        std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+        let child = cmd
+            .spawn()
+            .with_context(|| format!("cannot start {}", bin.display()))?;
+        let pid = child.id();
+        if !matches!(kind, ProcessKind::D2m2Driver | ProcessKind::ForceController) {
+            // The servo loop (driver ⇄ controller) comes first on the two
+            // cores: everything else runs at a lower priority (nice 10, no
+            // real-time scheduling). Best effort: a refusal only logs.
+            // SAFETY: setpriority(2) on a pid we just spawned; no memory.
+            let r =
+                unsafe { libc::setpriority(libc::PRIO_PROCESS, pid as libc::id_t, FOLLOWER_NICE) };
+            if r != 0 {
+                tracing::debug!(process = name, "setpriority refused");
+            }
+        }
+        tracing::info!(process = name, pid, "started");
+        procs.push(Proc {
+            name,
+            kind: *kind,
+            child: Some(child),
+            pid,
+            status: None,
+            report: None,
+            killed: false,
+        });
+        let p = procs.last_mut().expect("just pushed");
+        if *kind == ProcessKind::D2m2Driver {
+            break; // the driver starts the ticks; nothing waits on it
+        }
+        wait_running(p, &mut beats, startup, stop)?;
+    }
+    let _ = args;
+    // The session runs until the driver ends (or a signal, or a failure).
+    loop {
+        if stop.load(Ordering::SeqCst) {
+            tracing::info!("interrupted: stopping the session");
+            return Ok(());
+        }
+        for p in procs.iter_mut() {
+            if p.poll()? && p.kind != ProcessKind::D2m2Driver && p.failed() {
+                bail!("{} (pid {}) failed: {:?}", p.name, p.pid, p.status);
+            }
+        }
+        let driver = procs
+            .iter_mut()
+            .find(|p| p.kind == ProcessKind::D2m2Driver)
+            .context("no driver")?;
+        if driver.poll()? {
+            if driver.failed() {
+                bail!(
+                    "d2m2-driver (pid {}) failed: {:?}",
+                    driver.pid,
+                    driver.status
+                );
+            }
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Waits for `p`'s `Running` heartbeat.
+fn wait_running(
+    p: &mut Proc,
+    beats: &mut Subscriber<Heartbeat>,
+    timeout: Duration,
+    stop: &AtomicBool,
+) -> Result<()> {
+    let end = Instant::now() + timeout;
+    loop {
+        while let Some(hb) = beats.try_receive(beatforce_ipc::monotonic_now_ns())? {
+            if hb.pid == p.pid && hb.state() == Some(ProcessState::Running) {
+                tracing::info!(process = p.name, "running");
+                return Ok(());
+            }
+        }
+        if p.poll()? {
+            bail!("{} exited during start-up ({:?})", p.name, p.status);
+        }
+        if stop.load(Ordering::SeqCst) {
+            return Ok(());
+        }
+        let now = Instant::now();
+        if now >= end {
+            bail!("{} did not start within {:?}", p.name, timeout);
+        }
+        let _: WaitOutcome = beats.wait_until(end.min(now + Duration::from_millis(50)))?;
+    }
+}
+
+/// Stops every process still running: the driver first, then the others in
+/// reverse start order, the recorder last.
+fn shutdown(procs: &mut [Proc], cfg: &SessionFile) -> Result<()> {
+    let timeout = Duration::from_secs_f64(cfg.supervisor.shutdown_timeout_s);
+    let order: Vec<usize> = {
+        let mut v: Vec<usize> = (0..procs.len()).rev().collect();
+        // Reverse start order puts the driver first and the recorder last.
+        v.dedup();
+        v
+    };
+    for &i in &order {
+        let p = &mut procs[i];
+        if p.kind == ProcessKind::Recorder {
+            // Only once every publisher is gone: it must see their last samples.
+            continue;
+        }
+        if !p.poll()? {
+            // Followers end by themselves once the driver has left; give
+            // them a moment before asking.
+            let end = Instant::now() + Duration::from_millis(500);
+            while !p.poll()? && Instant::now() < end {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            p.signal(libc::SIGINT);
+        }
+        p.wait_or_kill(timeout)?;
+    }
+    if let Some(rec) = procs.iter_mut().find(|p| p.kind == ProcessKind::Recorder) {
+        rec.signal(libc::SIGINT);
+        rec.wait_or_kill(timeout)?;
+    }
+    Ok(())
+}
+
+fn summarize(procs: &[Proc], out: &Path, prefix: &str, lockstep: bool, interrupted: bool) -> Value {
+    let processes: Vec<Value> = procs
+        .iter()
+        .map(|p| {
+            json!({
+                "name": p.name,
+                "pid": p.pid,
+                "exit_code": p.status.and_then(|s| s.code()),
+                "interrupted": p.report.as_ref().map(|r| r.interrupted),
+            })
+        })
+        .collect();
+    let report = |kind: ProcessKind| {
+        procs
+            .iter()
+            .find(|p| p.kind == kind)
+            .and_then(|p| p.report.as_ref())
+    };
+    let driver = report(ProcessKind::D2m2Driver)
+        .map(|r| r.details.clone())
+        .unwrap_or(Value::Null);
+    let recorder = report(ProcessKind::Recorder);
+    let mut channels = BTreeMap::new();
+    for ch in Channel::ALL {
+        let name = ch.name();
+        let published: u64 = procs
+            .iter()
+            .filter_map(|p| p.report.as_ref())
+            .filter_map(|r| r.published.get(name))
+            .sum();
+        let recorded = recorder
+            .and_then(|r| r.received.get(name))
+            .map(|c| c.accepted);
+        channels.insert(
+            name.to_owned(),
+            json!({ "published": published, "recorded": recorded }),
+        );
+    }
+    let complete = channels.values().all(|c| {
+        c["recorded"].as_u64().is_some() && c["published"].as_u64() == c["recorded"].as_u64()
+    });
+    let pick = |k: &str| driver.get(k).cloned().unwrap_or(Value::Null);
+    json!({
+        "prefix": prefix,
+        "mode": if lockstep { "lockstep" } else { "real-time" },
+        "interrupted": interrupted,
+        "processes": processes,
+        "control": {
+            "steps": pick("steps"),
+            "period_us_p50": pick("period_us_p50"),
+            "period_us_p99": pick("period_us_p99"),
+            "period_us_max": pick("period_us_max"),
+            "deadline_misses": pick("deadline_misses"),
+            "held_steps": pick("held_steps"),
+            "slips": pick("slips"),
+            "slipped_s": pick("slipped_s"),
+            "disabled_at_step": pick("disabled_at_step"),
+        },
+        "latency_us": pick("latency_us"),
+        "force": {
+            "scenario": pick("scenario"),
+            "heart": pick("heart"),
+            "axes": pick("axes"),
+            "peak_force_n": pick("peak_force_n"),
+            "stopped": pick("stopped"),
+        },
+        "recording": {
+            "path": out.display().to_string(),
+            "complete": complete,
+            "channels": channels,
+        },
+    })
+}
+
+fn print_text(s: &Value) {
+    println!(
+        "session {} ({}) · {} processes",
+        s["prefix"].as_str().unwrap_or(""),
+        s["mode"].as_str().unwrap_or(""),
+        s["processes"].as_array().map_or(0, Vec::len)
+    );
+    for p in s["processes"].as_array().into_iter().flatten() {
+        println!(
+            "  {:<17} pid {}",
+            p["name"].as_str().unwrap_or(""),
+            p["pid"]
+        );
+    }
+    let c = &s["control"];
+    println!(
+        "control: {} steps · period p50 {} µs, p99 {} µs, max {} µs · deadline misses {}",
+        c["steps"],
+        c["period_us_p50"],
+        c["period_us_p99"],
+        c["period_us_max"],
+        c["deadline_misses"]
+    );
+    let l = &s["latency_us"];
+    println!(
+        "latency (force sample → torque command): p50 {} µs, p99 {} µs, max {} µs",
+        l["p50"], l["p99"], l["max"]
+    );
+    println!(
+        "{:<5} {:>15} {:>18} {:>15} {:>15}",
+        "axis", "phase2 rms (N)", "phase2 max|e| (N)", "phase3 rms (N)", "peak force (N)"
+    );
+    for axis in ["x", "y", "z"] {
+        let a = &s["force"]["axes"][axis];
+        let f = |k: &str| a[k].as_f64().unwrap_or(f64::NAN);
+        println!(
+            "{:<5} {:>15.4} {:>18.4} {:>15.4} {:>15.3}",
+            axis,
+            f("phase2_rms_n"),
+            f("phase2_max_abs_n"),
+            f("phase3_rms_n"),
+            f("peak_force_n")
+        );
+    }
+    let r = &s["recording"];
+    println!(
+        "recording: {} ({})",
+        r["path"].as_str().unwrap_or(""),
+        if r["complete"].as_bool() == Some(true) {
+            "every published sample recorded"
+        } else {
+            "INCOMPLETE"
+        }
+    );
+    for (name, c) in r["channels"].as_object().into_iter().flatten() {
+        println!(
+            "  {:<28} published {:>7} recorded {:>7}",
+            name, c["published"], c["recorded"]
+        );
+    }
+    println!("open it in Foxglove (File > Open local file) to plot every channel");
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_session_file_parses() {
+        let cfg = SessionFile::parse(
+            include_str!("../../../config/session.toml"),
+            "config/session.toml",
+        )
+        .unwrap();
+        assert_eq!(cfg.scenario, "paper-fig7");
+        assert_eq!(cfg.duration_s, 20.0);
+    }
+
+    #[test]
+    fn bad_session_files_are_one_line_errors_naming_the_key() {
+        let good = include_str!("../../../config/session.toml");
+        for (from, to, needle) in [
+            (
+                "duration_s = 20.0",
+                "duration_s = -1.0",
+                "duration_s = -1 is out of range",
+            ),
+            (
+                "heart_input = \"estimate\"",
+                "heart_input = \"x\"",
+                "heart_input",
+            ),
+            (
+                "controller = \"kb-dob\"",
+                "controller = \"pid\"",
+                "controller",
+            ),
+            (
+                "[supervisor]",
+                "[supervisor]\nbogus = 1",
+                "unknown field `bogus`",
+            ),
+        ] {
+            let text = good.replacen(from, to, 1);
+            assert_ne!(text, good, "{from}");
+            let e = SessionFile::parse(&text, "s.toml").unwrap_err().to_string();
+            assert!(e.contains(needle) && e.starts_with("s.toml: "), "{e}");
+            assert!(!e.contains('\n'), "{e}");
+        }
+    }
+}

@@ -1,0 +1,643 @@
+//! One force-control tick from session messages: the code the
+//! `force-controller` process runs (and `beatforce replay` re-runs on a
+//! recording), equal tick for tick to what `beatforce_sim::Simulation::run_with`
+//! computes offline.
+//!
+//! [`ControlLoop`] owns the scenario's `ForceController`
+//! (`beatforce_sim::build_controller`), its state, the feed-forward gate of
+//! the heart estimate (`beatforce_control::FeedForwardGate`) and the contact
+//! origin (`beatforce_sim::contact_origin_m`). [`ControlLoop::step`] takes
+//! one tick's messages ([`TickInputs`]) and returns the torque command and the
+//! controller state to publish ([`TickOutput`]).
+//!
+//! # The heart input ([`HeartFeed`])
+//!
+//! * `Truth`: the `HeartTruth` message as is, ungated (as `Simulation::run`);
+//!   a missing truth gives zero heart motion and [`fault::HEART_ESTIMATE`].
+//! * `Estimate`: the `HeartEstimate` message, extrapolated to the joint
+//!   state's stamp when it is older (`dt = (js − est)·1e-9 s`:
+//!   `x + ẋ·dt + ½ẍ·dt²`, `ẋ + ẍ·dt`, `ẍ`; in lockstep `dt = 0` and the
+//!   message is used untouched, so the result is bit-identical to the
+//!   simulator's), usable when converged, tracking not stale and present,
+//!   then faded in and out by the gate over `blend_s` exactly as `run_with`
+//!   does. While the estimate is missing the gate fades out the last raw
+//!   input it had (no jump).
+//! * `None`: zero heart motion (no feed-forward).
+//!
+//! # Input-age policy
+//!
+//! The ages are checked here, against the joint state's stamp (the tick's
+//! clock), so that the process and a replay apply the same rule: an
+//! estimate older than the `heart/estimate` deadline (5 ms) or a console
+//! command older than the `console/setpoint_cp` deadline (50 ms) counts as
+//! absent. An input stamped later than the joint state (a real-time race) is
+//! used as is.
+//!
+//! # The desired force ([`DesiredForce`])
+//!
+//! * `Scenario`: `scenario.force_desired_n(t_n)`, `t_n = tick_time_s(step)`.
+//! * `Console`: the console command's `desired_force_n` while its deadman is
+//!   held; zero with the deadman released ([`fault::DEADMAN`]) or with no
+//!   (fresh) console command ([`fault::CONSOLE`]).
+//!
+//! # Fault bits and mode of the published state
+//!
+//! [`fault::HEART_ESTIMATE`]: the estimate is missing, stale or not usable
+//! (feed `Estimate`), or the truth is missing (feed `Truth`);
+//! [`fault::CONSOLE`]: no fresh console command (desired `Console`);
+//! [`fault::DEADMAN`]: deadman released; [`fault::FORCE_GUARD`]: the guard
+//! latched (mode `GuardRetract`, `GuardHold` once every axis holds);
+//! [`fault::JOINT_STATE`]: the controller's model failed at this joint state
+//! (a singularity; mode `Fault`, the safe hold is commanded). A saturated
+//! torque has no fault bit: it is counted ([`ControlLoop::saturated_ticks`]).
+//! Otherwise the mode is `Force`.
+
+use anyhow::{Context, Result, bail};
+use beatforce_control::{
+    ControllerInput, ControllerState as LawState, FeedForwardGate, ForceController, HeartInput,
+};
+use beatforce_d2m2::{D2m2, Vector3, Vector5};
+use beatforce_ipc::{
+    Channel, ConsoleCommand, ControllerMode, ControllerState, HeartEstimate, HeartTruth,
+    JointState, JointTorqueCommand, TipWrench, fault,
+};
+use beatforce_sim::{Scenario, build_controller, contact_origin_m, tick_time_s};
+
+/// Where the controller's heart motion comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum HeartFeed {
+    /// No heart motion (no feed-forward).
+    None,
+    /// The simulated plant's ground truth (`heart/measured_cp`).
+    Truth,
+    /// The heart-estimator's estimate (`heart/estimate`), gated.
+    Estimate,
+}
+
+/// Where the desired contact force comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum DesiredForce {
+    /// The surgeon console's command (`console/setpoint_cp`).
+    Console,
+    /// The scenario's command profile.
+    Scenario,
+}
+
+/// One tick's messages. `js` is the tick; `cf` must be of the same step.
+#[derive(Debug, Clone, Copy)]
+pub struct TickInputs<'a> {
+    /// The joint state of the tick (its stamp is the tick's clock).
+    pub js: &'a JointState,
+    /// The measured tip force of the same step.
+    pub cf: &'a TipWrench,
+    /// The heart truth (used with [`HeartFeed::Truth`]).
+    pub truth: Option<&'a HeartTruth>,
+    /// The newest heart estimate (used with [`HeartFeed::Estimate`]).
+    pub estimate: Option<&'a HeartEstimate>,
+    /// The newest console command (used with [`DesiredForce::Console`]).
+    pub console: Option<&'a ConsoleCommand>,
+}
+
+/// What to publish for the tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TickOutput {
+    /// `d2m2/servo_jf`: τ clamped to the torque limits, answering `js.step`.
+    pub command: JointTorqueCommand,
+    /// `controller/operating_state`.
+    pub state: ControllerState,
+}
+
+/// The force-control loop of a scenario, one tick per [`ControlLoop::step`].
+pub struct ControlLoop {
+    scenario: Scenario,
+    robot: D2m2,
+    controller: ForceController,
+    law_state: LawState,
+    gate: FeedForwardGate,
+    last_raw: HeartInput,
+    origin_m: Vector3<f64>,
+    feed: HeartFeed,
+    desired: DesiredForce,
+    blend_s: f64,
+    estimate_max_age_ns: u64,
+    console_max_age_ns: u64,
+    ticks: u64,
+    saturated_ticks: u64,
+    model_faults: u64,
+    guard_tripped_at_step: Option<u64>,
+    estimate_usable_at_step: Option<u64>,
+}
+
+/// `m` extrapolated by `dt_s` ≥ 0 (constant acceleration).
+fn extrapolate(x: [f64; 3], xd: [f64; 3], xdd: [f64; 3], dt_s: f64) -> HeartInput {
+    let (x, xd, xdd) = (Vector3::from(x), Vector3::from(xd), Vector3::from(xdd));
+    HeartInput {
+        displacement_m: x + xd * dt_s + xdd * (0.5 * dt_s * dt_s),
+        velocity_m_s: xd + xdd * dt_s,
+        acceleration_m_s2: xdd,
+    }
+}
+
+/// The estimate as a raw heart input at the instant `now_ns`: untouched when
+/// stamped at (or after) `now_ns`, extrapolated when older.
+pub(crate) fn estimate_at(est: &HeartEstimate, now_ns: u64) -> HeartInput {
+    if est.stamp.capture_ns >= now_ns {
+        return HeartInput {
+            displacement_m: Vector3::from(est.x_m),
+            velocity_m_s: Vector3::from(est.xd_m_s),
+            acceleration_m_s2: Vector3::from(est.xdd_m_s2),
+        };
+    }
+    let dt_s = (now_ns - est.stamp.capture_ns) as f64 * 1e-9;
+    extrapolate(est.x_m, est.xd_m_s, est.xdd_m_s2, dt_s)
+}
+
+/// Whether a message stamped `stamp_ns` is older than `max_age_ns` at `now_ns`.
+fn too_old(stamp_ns: u64, now_ns: u64, max_age_ns: u64) -> bool {
+    now_ns.saturating_sub(stamp_ns) > max_age_ns
+}
+
+impl ControlLoop {
+    /// The loop of `scenario` (its `controller.law` already chosen by the
+    /// caller) on the robot `robot`, with the heart feed `feed`, the desired
+    /// force from `desired`, and the estimate's fade-in time `blend_s`
+    /// ((0, 10] s). Allocates; `step` does not.
+    pub fn new(
+        scenario: &Scenario,
+        robot: &D2m2,
+        feed: HeartFeed,
+        desired: DesiredForce,
+        blend_s: f64,
+    ) -> Result<Self> {
+        if !(blend_s.is_finite() && blend_s > 0.0 && blend_s <= 10.0) {
+            bail!("--blend-s {blend_s}: out of range (0, 10]");
+        }
+        let controller =
+            build_controller(scenario, robot).context("cannot build the controller")?;
+        let law_state = controller.initial_state();
+        Ok(Self {
+            scenario: scenario.clone(),
+            robot: robot.clone(),
+            controller,
+            law_state,
+            gate: FeedForwardGate::default(),
+            last_raw: HeartInput::default(),
+            origin_m: contact_origin_m(robot),
+            feed,
+            desired,
+            blend_s,
+            estimate_max_age_ns: Channel::HeartEstimate.bounds().max_age_ns,
+            console_max_age_ns: Channel::ConsoleSetpointCp.bounds().max_age_ns,
+            ticks: 0,
+            saturated_ticks: 0,
+            model_faults: 0,
+            guard_tripped_at_step: None,
+            estimate_usable_at_step: None,
+        })
+    }
+
+    /// The heart feed.
+    pub fn feed(&self) -> HeartFeed {
+        self.feed
+    }
+
+    /// The source of the desired force.
+    pub fn desired(&self) -> DesiredForce {
+        self.desired
+    }
+
+    /// The law's name.
+    pub fn law(&self) -> &'static str {
+        self.scenario.law().name()
+    }
+
+    /// Ticks computed so far.
+    pub fn ticks(&self) -> u64 {
+        self.ticks
+    }
+
+    /// Ticks whose torque exceeded a joint limit (and was clamped).
+    pub fn saturated_ticks(&self) -> u64 {
+        self.saturated_ticks
+    }
+
+    /// Ticks on which the controller's model failed (singularity).
+    pub fn model_faults(&self) -> u64 {
+        self.model_faults
+    }
+
+    /// The step at which the force guard first tripped.
+    pub fn guard_tripped_at_step(&self) -> Option<u64> {
+        self.guard_tripped_at_step
+    }
+
+    /// The step at which the estimate first became usable.
+    pub fn estimate_usable_at_step(&self) -> Option<u64> {
+        self.estimate_usable_at_step
+    }
+
+    /// One tick. Deterministic: the same inputs in the same order give
+    /// bit-identical outputs. Allocation-free.
+    pub fn step(&mut self, inputs: &TickInputs<'_>) -> TickOutput {
+        let js = inputs.js;
+        let now_ns = js.stamp.capture_ns;
+        let h = self.scenario.control_period_s;
+        let mut faults = 0u32;
+
+        let estimate = inputs
+            .estimate
+            .filter(|e| !too_old(e.stamp.capture_ns, now_ns, self.estimate_max_age_ns));
+        let console = inputs
+            .console
+            .filter(|c| !too_old(c.stamp.capture_ns, now_ns, self.console_max_age_ns));
+
+        let heart = match self.feed {
+            HeartFeed::None => HeartInput::default(),
+            HeartFeed::Truth => match inputs.truth {
+                Some(t) => HeartInput {
+                    displacement_m: Vector3::from(t.x_m),
+                    velocity_m_s: Vector3::from(t.xd_m_s),
+                    acceleration_m_s2: Vector3::from(t.xdd_m_s2),
+                },
+                None => {
+                    faults |= fault::HEART_ESTIMATE;
+                    HeartInput::default()
+                }
+            },
+            HeartFeed::Estimate => {
+                let usable = match estimate {
+                    Some(e) => {
+                        self.last_raw = estimate_at(e, now_ns);
+                        e.converged == 1 && e.tracking_stale == 0
+                    }
+                    None => false,
+                };
+                if usable {
+                    if self.estimate_usable_at_step.is_none() {
+                        self.estimate_usable_at_step = Some(js.step);
+                    }
+                } else {
+                    faults |= fault::HEART_ESTIMATE;
+                }
+                self.gate.step(usable, &self.last_raw, h, self.blend_s)
+            }
+        };
+
+        let desired_n = match self.desired {
+            DesiredForce::Scenario => self
+                .scenario
+                .force_desired_n(tick_time_s(&self.scenario, js.step as usize)),
+            DesiredForce::Console => match console {
+                Some(c) if c.deadman == 1 => c.desired_force_n,
+                Some(_) => {
+                    faults |= fault::DEADMAN;
+                    [0.0; 3]
+                }
+                None => {
+                    faults |= fault::CONSOLE;
+                    [0.0; 3]
+                }
+            },
+        };
+
+        let input = ControllerInput {
+            q_rad: Vector5::from(js.q_rad),
+            qd_rad_s: Vector5::from(js.qd_rad_s),
+            tip_force_n: Vector3::from(inputs.cf.force_n),
+            heart,
+            contact_origin_m: self.origin_m,
+            force_desired_n: Vector3::from(desired_n),
+        };
+        let out = self.controller.step(&mut self.law_state, &input);
+        let tau = self.robot.clamp_torque(&out.tau_nm);
+        if tau != out.tau_nm {
+            self.saturated_ticks += 1;
+        }
+        let mode = if out.model_fault {
+            self.model_faults += 1;
+            faults |= fault::JOINT_STATE;
+            ControllerMode::Fault
+        } else if out.guard_tripped {
+            faults |= fault::FORCE_GUARD;
+            if self.law_state.guard.hold_at_m.iter().all(Option::is_some) {
+                ControllerMode::GuardHold
+            } else {
+                ControllerMode::GuardRetract
+            }
+        } else {
+            ControllerMode::Force
+        };
+        if out.guard_tripped && self.guard_tripped_at_step.is_none() {
+            self.guard_tripped_at_step = Some(js.step);
+        }
+        self.ticks += 1;
+
+        let command = JointTorqueCommand::new(now_ns, js.step, tau.into()).with_inputs(
+            estimate.map_or(0, |e| e.stamp.seq),
+            console.map_or(0, |c| c.stamp.seq),
+        );
+        let state = ControllerState::new(now_ns, mode, desired_n, inputs.cf.force_n, faults);
+        TickOutput { command, state }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use beatforce_estimate::HeartEstimator;
+    use beatforce_heart::{HeartSource, TrackerConfig};
+    use beatforce_ipc::{ModeRequest, Stamp};
+    use beatforce_sim::{
+        EstimatedHeart, RunOptions, Simulation, World, tick_ns, tracking_emulation,
+    };
+
+    fn scenario(name: &str, duration_s: f64) -> Scenario {
+        let mut s = Scenario::bundled(name).unwrap().unwrap();
+        s.duration_s = duration_s;
+        s
+    }
+
+    fn robot() -> D2m2 {
+        D2m2::default_model().unwrap()
+    }
+
+    /// The messages the driver publishes for the world's current tick.
+    fn sense(world: &mut World<'_>, sc: &Scenario) -> (JointState, TipWrench, HeartTruth) {
+        let s = world.sense();
+        let ns = tick_ns(sc, s.n);
+        (
+            JointState::new(ns, s.n as u64, s.q_rad.into(), s.qd_rad_s.into()),
+            TipWrench::new(ns, s.n as u64, s.measured_n.into()),
+            HeartTruth::new(
+                ns,
+                s.heart.position_m.into(),
+                s.heart.velocity_m_s.into(),
+                s.heart.acceleration_m_s2.into(),
+            ),
+        )
+    }
+
+    fn truth_run_matches_simulate(name: &str, duration_s: f64) {
+        let sc = scenario(name, duration_s);
+        let robot = robot();
+        let source = HeartSource::load(&sc.heart.source, sc.seed).unwrap();
+        let sim = Simulation::new(&sc, &robot).unwrap();
+        let want = sim.run(source.truth(), &RunOptions { trace_every: 0 });
+        let mut world = sim.world(source.truth());
+        let mut cl =
+            ControlLoop::new(&sc, &robot, HeartFeed::Truth, DesiredForce::Scenario, 0.25).unwrap();
+        for _ in 0..world.steps() {
+            let (js, cf, truth) = sense(&mut world, &sc);
+            let out = cl.step(&TickInputs {
+                js: &js,
+                cf: &cf,
+                truth: Some(&truth),
+                estimate: None,
+                console: None,
+            });
+            assert_eq!(out.command.answers_step, js.step);
+            world.apply(&Vector5::from(out.command.tau_nm)).unwrap();
+        }
+        assert_eq!(cl.ticks() as usize, want.steps);
+        assert_eq!(world.metrics(), want.axes, "{name}");
+        assert_eq!(
+            cl.guard_tripped_at_step().is_some(),
+            want.guard_tripped_at_s.is_some()
+        );
+    }
+
+    #[test]
+    fn truth_and_scenario_reproduce_simulate_exactly() {
+        truth_run_matches_simulate("paper-fig6", 2.0);
+        // Into the heart motion (it starts at 3 s), with the noisy sensor.
+        truth_run_matches_simulate("paper-fig7", 4.0);
+    }
+
+    #[test]
+    fn estimate_in_lockstep_reproduces_simulate_heart_estimated() {
+        let sc = scenario("paper-fig7", 8.0);
+        let robot = robot();
+        let source = HeartSource::load(&sc.heart.source, sc.seed).unwrap();
+        let estimator = crate::TrackingArgs {
+            estimator: "fourier-ekf".into(),
+            rate_hz: 25.0,
+            latency_ms: 50.0,
+            noise_mm: None,
+            dropout: 0.0,
+            blend_s: 0.25,
+        };
+        let tracker_cfg: TrackerConfig = estimator.tracker(&source, sc.seed);
+        let est = estimator.estimator().unwrap();
+        let sim = Simulation::new(&sc, &robot).unwrap();
+        let want = sim
+            .run_with(
+                source.truth(),
+                Some(&EstimatedHeart {
+                    tracked: source.tracked().unwrap(),
+                    tracker: tracker_cfg,
+                    estimator: &est,
+                    blend_s: 0.25,
+                }),
+                &RunOptions { trace_every: 0 },
+            )
+            .unwrap();
+        // What the tracker and estimator processes do, in lockstep.
+        let mut tracker =
+            tracking_emulation(&sc, source.truth(), source.tracked().unwrap(), tracker_cfg)
+                .unwrap();
+        let mut est_state = est.initial_state();
+        let mut world = sim.world(source.truth());
+        let mut cl = ControlLoop::new(
+            &sc,
+            &robot,
+            HeartFeed::Estimate,
+            DesiredForce::Scenario,
+            0.25,
+        )
+        .unwrap();
+        for n in 0..world.steps() {
+            let (js, cf, _) = sense(&mut world, &sc);
+            let t = tick_time_s(&sc, n);
+            while let Some(s) = tracker.poll(t) {
+                est.update(&mut est_state, &s);
+            }
+            let e = est.estimate(&est_state, t);
+            let mut msg = HeartEstimate::new(
+                js.stamp.capture_ns,
+                e.motion.position_m.into(),
+                e.motion.velocity_m_s.into(),
+                e.motion.acceleration_m_s2.into(),
+                0.0,
+                0,
+                e.converged,
+                e.tracking_stale,
+            );
+            msg.stamp.seq = n as u64 + 1;
+            let out = cl.step(&TickInputs {
+                js: &js,
+                cf: &cf,
+                truth: None,
+                estimate: Some(&msg),
+                console: None,
+            });
+            assert_eq!(out.command.heart_seq, n as u64 + 1);
+            world.apply(&Vector5::from(out.command.tau_nm)).unwrap();
+        }
+        assert!(want.estimate_usable_at_s.is_some());
+        assert_eq!(
+            cl.estimate_usable_at_step()
+                .map(|n| tick_time_s(&sc, n as usize)),
+            want.estimate_usable_at_s
+        );
+        assert_eq!(world.metrics(), want.axes);
+    }
+
+    #[test]
+    fn extrapolation_by_zero_is_the_identity() {
+        let x = [0.001, -0.002, f64::MIN_POSITIVE];
+        let xd = [-0.0, 0.05, 1e300];
+        let xdd = [3.0, -4.0, 1e-300];
+        let est = HeartEstimate::new(7_000, x, xd, xdd, 0.0, 0, true, false);
+        let h = estimate_at(&est, 7_000);
+        assert_eq!(
+            (
+                <[f64; 3]>::from(h.displacement_m),
+                <[f64; 3]>::from(h.velocity_m_s),
+                <[f64; 3]>::from(h.acceleration_m_s2)
+            ),
+            (x, xd, xdd)
+        );
+        // Bit for bit, the sign of zero included.
+        assert!(h.velocity_m_s[0].is_sign_negative());
+        // An older estimate is carried forward at constant acceleration.
+        let est = HeartEstimate::new(0, [1.0; 3], [2.0; 3], [4.0; 3], 0.0, 0, true, false);
+        let h = estimate_at(&est, 500_000_000);
+        assert!((h.displacement_m.x - (1.0 + 1.0 + 0.5)).abs() < 1e-12);
+        assert!((h.velocity_m_s.y - 4.0).abs() < 1e-12);
+        assert_eq!(h.acceleration_m_s2.z, 4.0);
+        // A newer one (a real-time race) is used as is.
+        assert_eq!(estimate_at(&est, 0).displacement_m.x, 1.0);
+    }
+
+    fn console(ns: u64, seq: u64, force: [f64; 3], deadman: bool) -> ConsoleCommand {
+        let mut c = ConsoleCommand::new(ns, [0.0; 3], force, ModeRequest::Force, deadman, false);
+        c.stamp = Stamp {
+            capture_ns: ns,
+            seq,
+        };
+        c
+    }
+
+    #[test]
+    fn provenance_age_and_fault_bits() {
+        let sc = scenario("paper-fig6", 1.0);
+        let robot = robot();
+        let mut cl = ControlLoop::new(
+            &sc,
+            &robot,
+            HeartFeed::Estimate,
+            DesiredForce::Console,
+            0.25,
+        )
+        .unwrap();
+        let q = robot.home_rad();
+        let ns = 1_000_000_000u64;
+        let js = JointState::new(ns, 3, q.into(), [0.0; 5]);
+        let cf = TipWrench::new(ns, 3, [0.0; 3]);
+        let mut est = HeartEstimate::new(ns, [0.0; 3], [0.0; 3], [0.0; 3], 0.0, 0, true, false);
+        est.stamp.seq = 41;
+        let cmd = console(ns, 17, [1.0, 2.0, 3.0], true);
+        let inputs = TickInputs {
+            js: &js,
+            cf: &cf,
+            truth: None,
+            estimate: Some(&est),
+            console: Some(&cmd),
+        };
+        let out = cl.step(&inputs);
+        assert_eq!(out.command.heart_seq, 41);
+        assert_eq!(out.command.console_seq, 17);
+        assert_eq!(out.command.answers_step, 3);
+        assert_eq!(out.command.stamp.capture_ns, ns);
+        assert_eq!(out.state.stamp.capture_ns, ns);
+        assert_eq!(out.state.desired_force_n, [1.0, 2.0, 3.0]);
+        assert_eq!(out.state.fault_bits, 0);
+        assert_eq!(out.state.mode(), Some(ControllerMode::Force));
+
+        // Nothing: no provenance, zero desired force, both faults.
+        let out = cl.step(&TickInputs {
+            estimate: None,
+            console: None,
+            ..inputs
+        });
+        assert_eq!((out.command.heart_seq, out.command.console_seq), (0, 0));
+        assert_eq!(out.state.desired_force_n, [0.0; 3]);
+        assert_eq!(out.state.fault_bits, fault::HEART_ESTIMATE | fault::CONSOLE);
+
+        // Too old: 5 ms for the estimate, 50 ms for the console.
+        let old_est = HeartEstimate {
+            stamp: Stamp {
+                capture_ns: ns - 5_000_001,
+                seq: 40,
+            },
+            ..est
+        };
+        let aged_cmd = console(ns - 49_000_000, 16, [1.0; 3], true);
+        let out = cl.step(&TickInputs {
+            estimate: Some(&old_est),
+            console: Some(&aged_cmd),
+            ..inputs
+        });
+        assert_eq!((out.command.heart_seq, out.command.console_seq), (0, 16));
+        assert_eq!(out.state.fault_bits, fault::HEART_ESTIMATE);
+        let stale_cmd = console(ns - 50_000_001, 15, [1.0; 3], true);
+        let out = cl.step(&TickInputs {
+            console: Some(&stale_cmd),
+            ..inputs
+        });
+        assert_eq!(out.command.console_seq, 0);
+        assert_eq!(out.state.fault_bits, fault::CONSOLE);
+
+        // Deadman released: zero desired force.
+        let released = console(ns, 18, [1.0; 3], false);
+        let out = cl.step(&TickInputs {
+            console: Some(&released),
+            ..inputs
+        });
+        assert_eq!(out.command.console_seq, 18);
+        assert_eq!(out.state.desired_force_n, [0.0; 3]);
+        assert_eq!(out.state.fault_bits, fault::DEADMAN);
+    }
+
+    #[test]
+    fn the_guard_and_a_bad_blend_are_reported() {
+        let sc = scenario("paper-fig6", 1.0);
+        let robot = robot();
+        assert!(
+            ControlLoop::new(&sc, &robot, HeartFeed::None, DesiredForce::Scenario, 0.0).is_err()
+        );
+        let mut cl =
+            ControlLoop::new(&sc, &robot, HeartFeed::None, DesiredForce::Scenario, 0.25).unwrap();
+        let q = robot.home_rad();
+        let mut last = None;
+        for n in 0..200u64 {
+            let js = JointState::new(n * 700_000, n, q.into(), [0.0; 5]);
+            // 30 N on every axis, pushing the tool out: well above the 10 N limit.
+            let cf = TipWrench::new(n * 700_000, n, [-30.0, -30.0, 30.0]);
+            last = Some(cl.step(&TickInputs {
+                js: &js,
+                cf: &cf,
+                truth: None,
+                estimate: None,
+                console: None,
+            }));
+        }
+        let out = last.unwrap();
+        assert!(cl.guard_tripped_at_step().is_some());
+        assert_ne!(out.state.fault_bits & fault::FORCE_GUARD, 0);
+        assert!(matches!(
+            out.state.mode(),
+            Some(ControllerMode::GuardRetract | ControllerMode::GuardHold)
+        ));
+    }
+}

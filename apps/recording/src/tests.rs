@@ -1,0 +1,437 @@
+use super::*;
+use beatforce_ipc::{Message, ModeRequest, ProcessState, Stamp};
+use proptest::prelude::*;
+
+/// Bitwise equality of messages: `Debug` prints each `f64` in its shortest
+/// round-trip form (and `-0.0` as such), so equal text ⇔ equal bits.
+fn bit_eq<T: std::fmt::Debug>(a: &T, b: &T) -> bool {
+    format!("{a:?}") == format!("{b:?}")
+}
+
+fn stamped<T: Message>(mut m: T, seq: u64) -> T {
+    m.set_seq(seq);
+    m
+}
+
+fn every_type(i: u64) -> Recording {
+    let f = |k: f64| 0.001 * k + 1e-17 * i as f64 - 0.3;
+    let ns = 700_000 * i;
+    let seq = i + 1;
+    Recording {
+        meta: SessionMeta::example(),
+        joint_states: vec![stamped(
+            JointState::new(ns, i, [f(1.0), -0.0, 0.1, 0.2, 5e-324], [f(2.0); 5]),
+            seq,
+        )],
+        tip_wrenches: vec![stamped(
+            TipWrench::new(ns, i, [1.0 / 3.0, f(3.0), 0.0]),
+            seq,
+        )],
+        torque_commands: vec![stamped(
+            JointTorqueCommand::new(ns, i, [f(4.0); 5]).with_inputs(seq, seq + 7),
+            seq,
+        )],
+        tracking_samples: vec![stamped(
+            TrackingSample::new(ns.saturating_sub(50), [f(5.0); 3], i.is_multiple_of(2)),
+            seq,
+        )],
+        tracker_status: vec![stamped(TrackerStatus::new(ns, i, i, i + 1, 1), seq)],
+        heart_estimates: vec![stamped(
+            HeartEstimate::new(ns, [f(6.0); 3], [0.01; 3], [0.1; 3], 0.001, 42, true, false),
+            seq,
+        )],
+        heart_truth: vec![stamped(
+            HeartTruth::new(ns, [f(7.0); 3], [0.02; 3], [-0.5; 3]),
+            seq,
+        )],
+        console_commands: vec![stamped(
+            ConsoleCommand::new(
+                ns,
+                [0.0, 0.0, 0.1],
+                [f(8.0), 0.0, 1.5],
+                ModeRequest::Force,
+                true,
+                false,
+            ),
+            seq,
+        )],
+        controller_states: vec![stamped(
+            ControllerState::new(
+                ns,
+                beatforce_ipc::ControllerMode::Force,
+                [1.0; 3],
+                [f(9.0); 3],
+                beatforce_ipc::fault::DEADMAN,
+            ),
+            seq,
+        )],
+        heartbeats: ProcessKind::ALL
+            .iter()
+            .map(|k| {
+                (
+                    *k,
+                    vec![stamped(
+                        Heartbeat::new(ns, *k, 1000 + i as u32, ProcessState::Running),
+                        seq,
+                    )],
+                )
+            })
+            .collect(),
+    }
+}
+
+/// Writes `recs` (their messages appended channel by channel) to `path`.
+fn write_all(path: &Path, recs: &[Recording]) -> RecordingSummary {
+    let mut w = RecordingWriter::create(path, &recs[0].meta).unwrap();
+    for r in recs {
+        for m in &r.joint_states {
+            w.write(Channel::D2m2MeasuredJs, m).unwrap();
+        }
+        for m in &r.tip_wrenches {
+            w.write(Channel::D2m2MeasuredCf, m).unwrap();
+        }
+        for m in &r.torque_commands {
+            w.write(Channel::D2m2ServoJf, m).unwrap();
+        }
+        for m in &r.tracking_samples {
+            w.write(Channel::DavinciMeasuredCp, m).unwrap();
+        }
+        for m in &r.tracker_status {
+            w.write(Channel::DavinciOperatingState, m).unwrap();
+        }
+        for m in &r.heart_estimates {
+            w.write(Channel::HeartEstimate, m).unwrap();
+        }
+        for m in &r.heart_truth {
+            w.write(Channel::HeartMeasuredCp, m).unwrap();
+        }
+        for m in &r.console_commands {
+            w.write(Channel::ConsoleSetpointCp, m).unwrap();
+        }
+        for m in &r.controller_states {
+            w.write(Channel::ControllerOperatingState, m).unwrap();
+        }
+        for (k, v) in &r.heartbeats {
+            for m in v {
+                w.write(Channel::Heartbeat(*k), m).unwrap();
+            }
+        }
+    }
+    w.finish().unwrap()
+}
+
+fn merged(recs: &[Recording]) -> Recording {
+    let mut out = Recording {
+        meta: recs[0].meta.clone(),
+        heartbeats: ProcessKind::ALL.iter().map(|k| (*k, Vec::new())).collect(),
+        ..Recording::default()
+    };
+    for r in recs {
+        out.joint_states.extend(&r.joint_states);
+        out.tip_wrenches.extend(&r.tip_wrenches);
+        out.torque_commands.extend(&r.torque_commands);
+        out.tracking_samples.extend(&r.tracking_samples);
+        out.tracker_status.extend(&r.tracker_status);
+        out.heart_estimates.extend(&r.heart_estimates);
+        out.heart_truth.extend(&r.heart_truth);
+        out.console_commands.extend(&r.console_commands);
+        out.controller_states.extend(&r.controller_states);
+        for (i, (_, v)) in r.heartbeats.iter().enumerate() {
+            out.heartbeats[i].1.extend(v);
+        }
+    }
+    out
+}
+
+#[test]
+fn every_channel_round_trips_bit_exactly_through_a_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.mcap");
+    let recs: Vec<Recording> = (0..50).map(every_type).collect();
+    let summary = write_all(&path, &recs);
+    assert_eq!(summary.recorded.len(), Channel::ALL.len());
+    assert!(summary.recorded.values().all(|n| *n == 50));
+    assert!(!partial_path(&path).exists());
+    assert_eq!(summary.bytes, std::fs::metadata(&path).unwrap().len());
+    let back = Recording::read(&path).unwrap();
+    let want = merged(&recs);
+    assert!(bit_eq(&back, &want));
+    for c in Channel::ALL {
+        assert_eq!(back.count(c), 50, "{c}");
+    }
+}
+
+#[test]
+fn layout_is_what_foxglove_reads() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.mcap");
+    write_all(&path, &[every_type(3)]);
+    let bytes = std::fs::read(&path).unwrap();
+    let msgs: Vec<_> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(Result::unwrap)
+        .collect();
+    assert_eq!(msgs.len(), Channel::ALL.len());
+    let js = msgs
+        .iter()
+        .find(|m| m.channel.topic == "/d2m2/measured_js")
+        .unwrap();
+    assert_eq!(js.channel.message_encoding, "json");
+    let schema = js.channel.schema.as_ref().unwrap();
+    assert_eq!(schema.name, "beatforce.JointState");
+    assert_eq!(schema.encoding, "jsonschema");
+    let s: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
+    assert_eq!(s["properties"]["q_rad"]["type"], "array");
+    assert_eq!(s["properties"]["q_rad"]["items"]["type"], "number");
+    assert_eq!(s["properties"]["capture_ns"]["type"], "integer");
+    assert_eq!(js.log_time, 2_100_000);
+    assert_eq!(js.publish_time, js.log_time);
+    let v: serde_json::Value = serde_json::from_slice(&js.data).unwrap();
+    assert_eq!(v["step"], 3);
+    assert_eq!(v["seq"], 4);
+    assert_eq!(v["q_rad"].as_array().unwrap().len(), 5);
+    // Every schema's properties are exactly the JSON's keys.
+    for m in &msgs {
+        let s: serde_json::Value =
+            serde_json::from_slice(&m.channel.schema.as_ref().unwrap().data).unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        let mut a: Vec<_> = s["properties"].as_object().unwrap().keys().collect();
+        let mut b: Vec<_> = v.as_object().unwrap().keys().collect();
+        a.sort();
+        b.sort();
+        assert_eq!(a, b, "{}", m.channel.topic);
+    }
+    // The metadata.
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    assert_eq!(summary.metadata_indexes.len(), 1);
+    let meta = mcap::read::metadata(&bytes, &summary.metadata_indexes[0]).unwrap();
+    assert_eq!(meta.name, "beatforce.session");
+    assert_eq!(meta.metadata["scenario"], "\"paper-fig6\"");
+    assert_eq!(meta.metadata["heart_input"], "\"estimate\"");
+    assert_eq!(meta.metadata["noise_mm"], "null");
+}
+
+#[test]
+fn the_writer_refuses_wrong_types_and_bad_content() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.mcap");
+    let mut w = RecordingWriter::create(&path, &SessionMeta::example()).unwrap();
+    let js = stamped(JointState::new(1, 0, [0.0; 5], [0.0; 5]), 1);
+    let e = w
+        .write(Channel::D2m2MeasuredCf, &js)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("/d2m2/measured_cf") && e.contains("JointState"),
+        "{e}"
+    );
+    let bad = stamped(JointState::new(1, 0, [9.0; 5], [0.0; 5]), 1);
+    let e = w
+        .write(Channel::D2m2MeasuredJs, &bad)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("content check failed"), "{e}");
+    assert_eq!(w.count(Channel::D2m2MeasuredJs), 0);
+    // Not complete until finished.
+    assert!(!path.exists() && partial_path(&path).exists());
+    w.finish().unwrap();
+    assert!(path.exists() && !partial_path(&path).exists());
+    let r = Recording::read(&path).unwrap();
+    assert!(r.joint_states.is_empty());
+}
+
+#[test]
+fn an_invalid_tracking_sample_is_recorded_with_a_zero_position() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.mcap");
+    let mut w = RecordingWriter::create(&path, &SessionMeta::example()).unwrap();
+    let s = TrackingSample {
+        position_m: [f64::NAN; 3],
+        ..stamped(TrackingSample::new(5, [0.0; 3], false), 1)
+    };
+    w.write(Channel::DavinciMeasuredCp, &s).unwrap();
+    w.finish().unwrap();
+    let r = Recording::read(&path).unwrap();
+    assert_eq!(r.tracking_samples[0].position_m, [0.0; 3]);
+    assert_eq!(r.tracking_samples[0].valid(), Some(false));
+}
+
+#[test]
+fn every_truncation_is_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.mcap");
+    let recs: Vec<Recording> = (0..20).map(every_type).collect();
+    write_all(&path, &recs);
+    let bytes = std::fs::read(&path).unwrap();
+    let n = bytes.len();
+    let mut cuts: Vec<usize> = (0..n).step_by(13).collect();
+    cuts.extend([1, 8, 9, n / 2, n - 9, n - 8, n - 1]);
+    for cut in cuts {
+        let err = Recording::from_bytes(&bytes[..cut], "cut.mcap").unwrap_err();
+        let s = err.to_string();
+        assert!(s.starts_with("cut.mcap: "), "{s}");
+        assert!(!s.contains('\n'), "{s}");
+    }
+    // And a file on disk.
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..n / 2]).unwrap();
+    let e = Recording::read(&cut).unwrap_err().to_string();
+    assert!(e.contains("cut.mcap") && e.contains("MCAP"), "{e}");
+    let e = Recording::read(&dir.path().join("none.mcap"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("none.mcap: cannot open"), "{e}");
+}
+
+/// An MCAP file with our channel for `channel` and raw JSON payloads.
+fn custom(channel: Channel, payloads: &[&str], with_meta: bool) -> Vec<u8> {
+    let mut w = WriteOptions::new()
+        .compression_threads(0)
+        .create(std::io::Cursor::new(Vec::new()))
+        .unwrap();
+    let (name, schema) = schema_of(channel);
+    let s = w.add_schema(name, "jsonschema", schema.as_bytes()).unwrap();
+    let c = w
+        .add_channel(s, &topic(channel), "json", &BTreeMap::new())
+        .unwrap();
+    if with_meta {
+        w.write_metadata(&Metadata {
+            name: META_NAME.into(),
+            metadata: SessionMeta::example().to_map().unwrap(),
+        })
+        .unwrap();
+    }
+    for (i, p) in payloads.iter().enumerate() {
+        w.write_to_known_channel(
+            &MessageHeader {
+                channel_id: c,
+                sequence: i as u32,
+                log_time: i as u64,
+                publish_time: i as u64,
+            },
+            p.as_bytes(),
+        )
+        .unwrap();
+    }
+    w.finish().unwrap();
+    w.into_inner().into_inner()
+}
+
+#[test]
+fn bad_messages_name_the_topic_and_index() {
+    let good = r#"{"capture_ns":1,"seq":1,"step":0,"force_n":[0,0,1]}"#;
+    let ok = Recording::from_bytes(&custom(Channel::D2m2MeasuredCf, &[good], true), "f").unwrap();
+    assert_eq!(ok.tip_wrenches.len(), 1);
+    for (bad, needle) in [
+        (
+            r#"{"capture_ns":1,"seq":2,"step":0,"force_n":[0,0,1000]}"#,
+            "content check failed",
+        ),
+        (
+            r#"{"capture_ns":1,"seq":2,"step":0,"force_n":[0,0]}"#,
+            "invalid length",
+        ),
+        (
+            r#"{"capture_ns":1,"seq":2,"step":0,"force_n":[0,0,1],"x":1}"#,
+            "unknown field",
+        ),
+        (r#"{"capture_ns":1,"seq":2,"step":0}"#, "missing field"),
+        ("{", "EOF"),
+    ] {
+        let e = Recording::from_bytes(&custom(Channel::D2m2MeasuredCf, &[good, bad], true), "f")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("f: message 1 on /d2m2/measured_cf: ") && e.contains(needle),
+            "{e}"
+        );
+    }
+    let e = Recording::from_bytes(&custom(Channel::D2m2MeasuredCf, &[good], false), "f")
+        .unwrap_err()
+        .to_string();
+    assert_eq!(e, "f: metadata `beatforce.session`: missing");
+    // A heartbeat on another process's channel.
+    let hb = r#"{"capture_ns":1,"seq":1,"pid":7,"kind":1,"state":2}"#;
+    let e = Recording::from_bytes(
+        &custom(Channel::Heartbeat(ProcessKind::Console), &[hb], true),
+        "f",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("another process kind"), "{e}");
+}
+
+fn finite() -> impl Strategy<Value = f64> {
+    any::<f64>().prop_filter("finite", |x| x.is_finite())
+}
+
+fn arr<const N: usize>() -> impl Strategy<Value = [f64; N]> {
+    proptest::array::uniform(finite())
+}
+
+fn round_trip<T: Recorded>(m: T) -> Result<(), TestCaseError> {
+    let mut buf = Vec::new();
+    m.encode(&mut buf).unwrap();
+    let back = T::decode(&buf).unwrap();
+    prop_assert!(
+        bit_eq(&back, &m),
+        "{m:?} → {}",
+        String::from_utf8_lossy(&buf)
+    );
+    Ok(())
+}
+
+fn stamp() -> impl Strategy<Value = Stamp> {
+    (any::<u64>(), any::<u64>()).prop_map(|(capture_ns, seq)| Stamp { capture_ns, seq })
+}
+
+proptest! {
+    #[test]
+    fn encode_decode_is_bit_identical_for_every_type(
+        st in stamp(), n in any::<u64>(), k in any::<u64>(), u in any::<u32>(), b in any::<u8>(),
+        a5 in arr::<5>(), b5 in arr::<5>(), a3 in arr::<3>(), b3 in arr::<3>(), c3 in arr::<3>(),
+        x in finite(),
+    ) {
+        round_trip(JointState { stamp: st, step: n, q_rad: a5, qd_rad_s: b5 })?;
+        round_trip(TipWrench { stamp: st, step: n, force_n: a3 })?;
+        round_trip(JointTorqueCommand { stamp: st, answers_step: n, tau_nm: a5, heart_seq: k, console_seq: n ^ k })?;
+        round_trip(TrackingSample { stamp: st, ..TrackingSample::new(0, a3, b % 2 == 0) })?;
+        round_trip(TrackerStatus { stamp: st, step: n, samples_sent: k, captured: n, dropped: u as u64 })?;
+        round_trip(HeartEstimate {
+            stamp: st, x_m: a3, xd_m_s: b3, xdd_m_s2: c3, position_std_m: x,
+            newest_measurement_age_ns: k, converged: b, tracking_stale: b ^ 1, _pad: [0; 6],
+        })?;
+        round_trip(HeartTruth { stamp: st, x_m: a3, xd_m_s: b3, xdd_m_s2: c3 })?;
+        round_trip(ConsoleCommand {
+            stamp: st, tip_setpoint_m: a3, desired_force_n: b3, mode_request: b,
+            deadman: b ^ 3, clutch: b ^ 5, _pad: [0; 5],
+        })?;
+        round_trip(ControllerState {
+            stamp: st, desired_force_n: a3, measured_force_n: b3, fault_bits: u, mode: b, _pad: [0; 3],
+        })?;
+        round_trip(Heartbeat { stamp: st, pid: u, kind: b, state: b ^ 9, _pad: [0; 2] })?;
+    }
+
+    #[test]
+    fn mutated_files_never_panic(
+        edits in proptest::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 1..6),
+        cut in any::<prop::sample::Index>(),
+    ) {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.mcap");
+        write_all(&path, &[every_type(1), every_type(2)]);
+        let mut b = std::fs::read(&path).unwrap();
+        let keep = cut.index(b.len());
+        prop_assert!(Recording::from_bytes(&b[..keep], "f").is_err());
+        for (at, v) in edits {
+            let i = at.index(b.len());
+            b[i] = v;
+        }
+        let _ = Recording::from_bytes(&b, "f");
+    }
+
+    #[test]
+    fn arbitrary_bytes_are_errors(bytes in proptest::collection::vec(any::<u8>(), 0..400)) {
+        prop_assert!(Recording::from_bytes(&bytes, "f").is_err());
+    }
+}
