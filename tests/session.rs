@@ -144,6 +144,10 @@ fn a_lockstep_session_reproduces_simulate_and_replays_identically() {
     let r: Value = serde_json::from_str(&stdout(&r)).unwrap();
     assert!(r["replayed"].as_u64().unwrap() > 10_000, "{r}");
     assert_eq!(r["replayed"], r["identical"], "{r}");
+    // The file holds every channel, as many messages as were published.
+    for (name, c) in s["recording"]["channels"].as_object().unwrap() {
+        assert_eq!(r["channels"][name], c["published"], "{name}");
+    }
     // Another controller differs, and the replay says so.
     let r = beatforce(&[
         "replay",

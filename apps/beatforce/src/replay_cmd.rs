@@ -74,6 +74,8 @@ pub struct ReplayReport {
     pub missing_console: usize,
     /// Commands without a heart truth of their stamp (truth-fed sessions only).
     pub missing_truth: usize,
+    /// Messages in the file per channel (every channel of the system is listed).
+    pub channels: std::collections::BTreeMap<String, usize>,
 }
 
 /// The first message of each key (a restarted publisher may repeat one).
@@ -112,6 +114,7 @@ pub(crate) fn replay_with(
         missing_estimate: 0,
         missing_console: 0,
         missing_truth: 0,
+        channels: std::collections::BTreeMap::new(),
     };
     for cmd in &rec.torque_commands {
         let differs = |r: &mut ReplayReport| {
@@ -209,6 +212,10 @@ pub fn run(args: Args) -> Result<()> {
     });
     report.file = args.file.display().to_string();
     report.controller = law.clone();
+    report.channels = beatforce_ipc::Channel::ALL
+        .iter()
+        .map(|c| (c.name().to_owned(), rec.count(*c)))
+        .collect();
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
@@ -247,6 +254,10 @@ fn table(r: &ReplayReport) -> String {
         "    {:>11.3e} {:>11.3e} {:>11.3e} {:>11.3e} {:>11.3e}",
         d[0], d[1], d[2], d[3], d[4]
     );
+    let _ = writeln!(s, "  messages in the file per channel");
+    for (name, n) in &r.channels {
+        let _ = writeln!(s, "    {name:<28} {n:>8}");
+    }
     if r.missing_tick + r.missing_estimate + r.missing_console + r.missing_truth > 0 {
         let _ = writeln!(
             s,
