@@ -85,8 +85,9 @@ pub fn stderr(o: &Output) -> String {
 
 /// An iceoryx2 session prefix owned by one test. iceoryx2 keeps one small
 /// `bf-<prefix>-…global_mgmt` segment per prefix by design; dropping the
-/// guard removes every `/dev/shm` entry of the prefix, so tests leave
-/// nothing behind.
+/// guard removes every file of the prefix
+/// (`beatforce_ipc::remove_session_files`: `/dev/shm` and `/tmp/iceoryx2`),
+/// so tests leave nothing behind.
 pub struct TestPrefix(pub String);
 
 impl TestPrefix {
@@ -100,13 +101,6 @@ impl TestPrefix {
 
 impl Drop for TestPrefix {
     fn drop(&mut self) {
-        let start = format!("bf-{}-", self.0);
-        if let Ok(entries) = std::fs::read_dir("/dev/shm") {
-            for e in entries.flatten() {
-                if e.file_name().to_string_lossy().starts_with(&start) {
-                    let _ = std::fs::remove_file(e.path());
-                }
-            }
-        }
+        beatforce_ipc::remove_session_files(&self.0, None);
     }
 }

@@ -411,19 +411,25 @@ mod tests {
         assert_eq!(r.first_differing_step, Some(3));
     }
 
-    /// The synthetic ticks with the commands the real loop computes on them.
-    fn recorded_by_the_real_loop(n: u64) -> Recording {
-        let mut rec = synthetic(n, false);
-        let scenario = scenario_of(&rec, &rec.meta.controller).unwrap();
+    /// A fresh control loop of `rec`'s session (its law and blend), fed the
+    /// heart estimate and the console's desired force.
+    fn console_estimate_loop(rec: &Recording) -> ControlLoop {
+        let scenario = scenario_of(rec, &rec.meta.controller).unwrap();
         let robot = D2m2::default_model().unwrap();
-        let mut ctl = ControlLoop::new(
+        ControlLoop::new(
             &scenario,
             &robot,
             HeartFeed::Estimate,
             DesiredForce::Console,
             rec.meta.blend_s,
         )
-        .unwrap();
+        .unwrap()
+    }
+
+    /// The synthetic ticks with the commands the real loop computes on them.
+    fn recorded_by_the_real_loop(n: u64) -> Recording {
+        let mut rec = synthetic(n, false);
+        let mut ctl = console_estimate_loop(&rec);
         for k in 0..n as usize {
             let e = rec.heart_estimates[k / 2];
             let c = rec.console_commands[k / 2];
@@ -442,16 +448,7 @@ mod tests {
     #[test]
     fn the_real_control_loop_replays_its_own_commands_bit_exactly() {
         let rec = recorded_by_the_real_loop(300);
-        let scenario = scenario_of(&rec, &rec.meta.controller).unwrap();
-        let robot = D2m2::default_model().unwrap();
-        let mut fresh = ControlLoop::new(
-            &scenario,
-            &robot,
-            HeartFeed::Estimate,
-            DesiredForce::Console,
-            rec.meta.blend_s,
-        )
-        .unwrap();
+        let mut fresh = console_estimate_loop(&rec);
         let r = replay_with(&rec, false, |i| fresh.step(i).command);
         assert_eq!((r.replayed, r.identical), (300, 300));
         assert_eq!(r.first_differing_step, None);

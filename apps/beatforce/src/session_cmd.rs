@@ -17,7 +17,7 @@
 //! keeps one segment per prefix by design) and checked to be gone.
 
 use anyhow::{Context, Result, bail};
-use beatforce_app::ProcessReport;
+use beatforce_app::{ProcessReport, check_range, parse_toml, read_toml};
 use beatforce_ipc::{
     Channel, Heartbeat, ProcessKind, ProcessState, Subscriber, SubscriberOptions, WaitOutcome,
 };
@@ -93,29 +93,17 @@ struct SupervisorFile {
 
 impl SessionFile {
     fn parse(text: &str, file: &str) -> Result<Self> {
-        let s: Self = toml::from_str(text).map_err(|e| {
-            anyhow::anyhow!(
-                "{file}: {}",
-                e.to_string()
-                    .split_whitespace()
-                    .collect::<Vec<_>>()
-                    .join(" ")
-            )
-        })?;
-        let range = |key: &str, v: f64, lo: f64, hi: f64| -> Result<()> {
-            if !(v.is_finite() && v > lo && v <= hi) {
-                bail!("{file}: {key} = {v} is out of range ({lo}, {hi}]");
-            }
-            Ok(())
-        };
-        range("duration_s", s.duration_s, 0.0, 3600.0)?;
-        range(
+        let s: Self = parse_toml(text, file)?;
+        check_range(file, "duration_s", s.duration_s, 0.0, 3600.0)?;
+        check_range(
+            file,
             "supervisor.startup_timeout_s",
             s.supervisor.startup_timeout_s,
             0.0,
             600.0,
         )?;
-        range(
+        check_range(
+            file,
             "supervisor.shutdown_timeout_s",
             s.supervisor.shutdown_timeout_s,
             0.0,
@@ -137,10 +125,7 @@ impl SessionFile {
     }
 
     fn load(path: &Path) -> Result<Self> {
-        let shown = path.display().to_string();
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("{shown}: cannot read"))?;
-        Self::parse(&text, &shown)
+        read_toml(path, Self::parse)
     }
 }
 
@@ -298,7 +283,13 @@ pub fn run(args: Args) -> Result<()> {
         v
     };
     let out_s = out.display().to_string();
-    let mut recorder_args = with(&[
+    // The processes that take the tracking flags too.
+    let with_tracking = |extra: &[&str]| -> Vec<String> {
+        let mut v = with(extra);
+        v.extend(tracking.iter().cloned());
+        v
+    };
+    let recorder_args = with_tracking(&[
         "--controller",
         &cfg.controller,
         "--heart-input",
@@ -308,11 +299,6 @@ pub fn run(args: Args) -> Result<()> {
         "--out",
         &out_s,
     ]);
-    recorder_args.extend(tracking.iter().cloned());
-    let mut estimator_args = with(&[]);
-    estimator_args.extend(tracking.iter().cloned());
-    let mut tracker_args = with(&[]);
-    tracker_args.extend(tracking.iter().cloned());
     let plan: Vec<(&'static str, ProcessKind, Vec<String>)> = vec![
         ("recorder", ProcessKind::Recorder, recorder_args),
         (
@@ -332,9 +318,13 @@ pub fn run(args: Args) -> Result<()> {
         (
             "heart-estimator",
             ProcessKind::HeartEstimator,
-            estimator_args,
+            with_tracking(&[]),
         ),
-        ("davinci-tracker", ProcessKind::DavinciTracker, tracker_args),
+        (
+            "davinci-tracker",
+            ProcessKind::DavinciTracker,
+            with_tracking(&[]),
+        ),
         (
             "console",
             ProcessKind::Console,

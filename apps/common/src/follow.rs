@@ -1,10 +1,12 @@
-//! Following the driver's servo tick, heartbeats, opening a session.
+//! Following the driver's servo tick (or another per-tick message) and the
+//! loop around it, heartbeats, opening a session.
 
+use crate::Timeouts;
 use anyhow::{Context, Result};
 use beatforce_ipc::{
-    Channel, Delivery, HEARTBEAT_PERIOD_NS, HeartbeatPublisher, JointState, ProcessKind,
+    Channel, Delivery, HEARTBEAT_PERIOD_NS, HeartbeatPublisher, JointState, Message, ProcessKind,
     ProcessState, Session, SessionConfig, SignalHandling, Subscriber, SubscriberOptions,
-    WaitOutcome, monotonic_now_ns,
+    TrackerStatus, WaitOutcome, monotonic_now_ns,
 };
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -28,40 +30,88 @@ pub fn open_session(prefix: &str, node_name: &str, lockstep: bool) -> Result<Ses
     .with_context(|| format!("--prefix {prefix}"))
 }
 
-/// What [`TickFollower::next`] saw.
+/// What [`StepFollower::next`] saw.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Tick {
-    /// The driver's joint state of a tick (its `step` and stamp are the
-    /// tick's clock).
-    State(JointState),
-    /// The driver is gone (its publisher left): the session is over.
+pub enum Tick<T = JointState> {
+    /// The message of a tick (the driver's joint state: its `step` and stamp
+    /// are the tick's clock).
+    State(T),
+    /// The peer is gone (its publisher left after its first message): the
+    /// session is over.
     Ended,
     /// SIGINT/SIGTERM.
     Stopped,
-    /// Nothing within the timeout (the driver may not have started yet).
+    /// Nothing within the timeout (the peer may not have started yet).
     Idle,
 }
 
-/// Follows the driver's servo tick (`d2m2/measured_js`), the clock of every
-/// process downstream of the robot (tracker, estimator, console).
+/// A message that belongs to one driver tick (its `step`).
+pub trait Stepped: Message {
+    /// The driver tick it belongs to.
+    fn step(&self) -> u64;
+}
+
+impl Stepped for JointState {
+    fn step(&self) -> u64 {
+        self.step
+    }
+}
+
+impl Stepped for TrackerStatus {
+    fn step(&self) -> u64 {
+        self.step
+    }
+}
+
+/// Follows one message per driver tick on a channel: the driver's servo
+/// tick (`d2m2/measured_js`, [`TickFollower`]), the clock of every process
+/// downstream of the robot (tracker, console), or the tracker's status
+/// (`davinci/operating_state`, the estimator's clock).
 ///
 /// * Lockstep: every tick, in order (`step` 0, 1, 2, …), validated at its
 ///   own simulated instant `step · period_ns`; a skipped step is an error.
 /// * Real time: the newest tick, validated at the monotonic clock; ticks
 ///   overtaken while this process was busy are skipped (counted in the
 ///   subscriber's `lost`).
-pub struct TickFollower {
-    sub: Subscriber<JointState>,
+pub struct StepFollower<T: Stepped> {
+    sub: Subscriber<T>,
+    /// What a message is, in the lockstep error (`tick`, `tracker status of
+    /// tick`).
+    what: &'static str,
     lockstep: bool,
     period_ns: u64,
     next_step: u64,
-    seen_driver: bool,
+    seen_peer: bool,
 }
 
-impl TickFollower {
+/// Follows the driver's servo tick (`d2m2/measured_js`).
+pub type TickFollower = StepFollower<JointState>;
+
+impl StepFollower<JointState> {
     /// Subscribes to the tick of `session`. `period_ns` is the control
     /// period (lockstep stamps are `step · period_ns`).
     pub fn new(session: &Session, lockstep: bool, period_ns: u64) -> Result<Self> {
+        Self::on(
+            session,
+            Channel::D2m2MeasuredJs,
+            "tick",
+            lockstep,
+            period_ns,
+        )
+    }
+}
+
+impl<T: Stepped> StepFollower<T> {
+    /// Subscribes to `channel` of `session`; `what` names a message in
+    /// errors. `period_ns` is the control period (lockstep stamps are
+    /// `step · period_ns`).
+    pub fn on(
+        session: &Session,
+        channel: Channel,
+        what: &'static str,
+        lockstep: bool,
+        period_ns: u64,
+    ) -> Result<Self> {
         let opts = if lockstep {
             // The driver waits for the controller, which waits for us: at
             // most a few ticks are ever pending; keep them all.
@@ -70,32 +120,33 @@ impl TickFollower {
             SubscriberOptions::new()
         };
         Ok(Self {
-            sub: session.subscriber::<JointState>(Channel::D2m2MeasuredJs, opts)?,
+            sub: session.subscriber::<T>(channel, opts)?,
+            what,
             lockstep,
             period_ns,
             next_step: 0,
-            seen_driver: false,
+            seen_peer: false,
         })
     }
 
-    /// Whether the driver publishes the tick now.
+    /// Whether the peer publishes now.
     pub fn driver_connected(&self) -> bool {
         self.sub.publisher_count() > 0
     }
 
-    /// The joint-state subscriber's counters.
+    /// The subscriber's counters.
     pub fn stats(&self) -> beatforce_ipc::ReceiveStats {
         self.sub.stats()
     }
 
     /// Waits up to `timeout` for the next tick; returns early on a signal
     /// (`stop`, checked at least every 50 ms).
-    pub fn next(&mut self, stop: &AtomicBool, timeout: Duration) -> Result<Tick> {
+    pub fn next(&mut self, stop: &AtomicBool, timeout: Duration) -> Result<Tick<T>> {
         let deadline = Instant::now() + timeout;
         loop {
-            if let Some(js) = self.take()? {
-                self.seen_driver = true;
-                return Ok(Tick::State(js));
+            if let Some(m) = self.take()? {
+                self.seen_peer = true;
+                return Ok(Tick::State(m));
             }
             if stop.load(Ordering::SeqCst) {
                 return Ok(Tick::Stopped);
@@ -108,10 +159,10 @@ impl TickFollower {
                 .sub
                 .wait_until(deadline.min(now + Duration::from_millis(50)))?
             {
-                WaitOutcome::PublisherLeft if self.seen_driver => {
+                WaitOutcome::PublisherLeft if self.seen_peer => {
                     // Anything still queued was taken above; nothing is left.
-                    if let Some(js) = self.take()? {
-                        return Ok(Tick::State(js));
+                    if let Some(m) = self.take()? {
+                        return Ok(Tick::State(m));
                     }
                     return Ok(Tick::Ended);
                 }
@@ -120,17 +171,18 @@ impl TickFollower {
         }
     }
 
-    fn take(&mut self) -> Result<Option<JointState>> {
+    fn take(&mut self) -> Result<Option<T>> {
         if self.lockstep {
             let now_ns = self.next_step.saturating_mul(self.period_ns);
             match self.sub.try_receive(now_ns)? {
-                Some(js) if js.step == self.next_step => {
+                Some(m) if m.step() == self.next_step => {
                     self.next_step += 1;
-                    Ok(Some(js))
+                    Ok(Some(m))
                 }
-                Some(js) => anyhow::bail!(
-                    "lockstep: tick {} arrived while tick {} was expected",
-                    js.step,
+                Some(m) => anyhow::bail!(
+                    "lockstep: {} {} arrived while tick {} was expected",
+                    self.what,
+                    m.step(),
                     self.next_step
                 ),
                 None => Ok(None),
@@ -139,6 +191,68 @@ impl TickFollower {
             Ok(self.sub.receive_latest(monotonic_now_ns())?)
         }
     }
+}
+
+/// How [`follow`] ended (without an error).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Followed {
+    /// Ticks handled.
+    pub ticks: u64,
+    /// Whether SIGINT/SIGTERM ended it (rather than the peer leaving).
+    pub interrupted: bool,
+}
+
+/// The loop of a process that does one thing per message of `follower`
+/// (`on(message, ticks handled before it)`), beating `Running` all along (in
+/// waits of at most 100 ms) and its goodbye at the end. It ends when the
+/// peer leaves or on a signal (`stop`); no message within
+/// `timeouts.startup_timeout_s` (before the first) or
+/// `timeouts.tick_timeout_s` (after one) is an error that names `what`
+/// (`driver tick`, …) and, at start-up, the session `prefix`.
+pub fn follow<T: Stepped>(
+    follower: &mut StepFollower<T>,
+    beat: &mut Beat,
+    stop: &AtomicBool,
+    timeouts: &Timeouts,
+    what: &str,
+    prefix: &str,
+    mut on: impl FnMut(T, u64) -> Result<()>,
+) -> Result<Followed> {
+    let tick_timeout = Duration::from_secs_f64(timeouts.tick_timeout_s);
+    let mut done = Followed::default();
+    let mut deadline = Instant::now() + Duration::from_secs_f64(timeouts.startup_timeout_s);
+    let result = (|| -> Result<()> {
+        loop {
+            beat.tick(ProcessState::Running)?;
+            // Slices of ≤ 100 ms, so the heartbeat goes on while idle.
+            let slice = deadline
+                .saturating_duration_since(Instant::now())
+                .min(Duration::from_millis(100));
+            let m = match follower.next(stop, slice)? {
+                Tick::State(m) => m,
+                Tick::Ended => return Ok(()),
+                Tick::Stopped => {
+                    done.interrupted = true;
+                    return Ok(());
+                }
+                Tick::Idle if Instant::now() < deadline => continue,
+                Tick::Idle if done.ticks == 0 => anyhow::bail!(
+                    "no {what} on session `{prefix}` within {} s (startup_timeout_s)",
+                    timeouts.startup_timeout_s
+                ),
+                Tick::Idle => anyhow::bail!(
+                    "no {what} within {} s after {} ticks (tick_timeout_s)",
+                    timeouts.tick_timeout_s,
+                    done.ticks
+                ),
+            };
+            on(m, done.ticks)?;
+            done.ticks += 1;
+            deadline = Instant::now() + tick_timeout;
+        }
+    })();
+    beat.goodbye();
+    result.map(|()| done)
 }
 
 /// A process's heartbeat at [`HEARTBEAT_PERIOD_NS`]: call [`Beat::tick`]

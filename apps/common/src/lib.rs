@@ -3,11 +3,14 @@
 //! Process conventions, written once: a bad flag or any failure is one line
 //! on stderr and exit status 2 (help and version exit 0); logs go to stderr
 //! through `tracing` (`RUST_LOG` filters, default `info`); the processes
-//! read their timeouts from one TOML shape; the session flags
+//! read their settings files alike ([`parse_toml`], [`check_range`],
+//! [`load_toml`]) and their timeouts from one TOML shape; the session flags
 //! ([`SessionArgs`]) and the tracking flags ([`TrackingArgs`]) are the same
 //! everywhere; the processes that follow the driver's servo tick do so with
-//! one [`TickFollower`]; every process beats ([`Beat`]) and ends by printing
-//! one JSON line ([`ProcessReport`]) that `beatforce session` collects.
+//! one [`TickFollower`] (another per-tick message: [`StepFollower`]; the
+//! loop around it: [`follow`]); every process beats ([`Beat`]) and ends by printing
+//! one JSON line ([`ProcessReport`]) that `beatforce session` collects; its
+//! `main` is one call of [`main`].
 //!
 //! ```
 //! use beatforce_app::Timeouts;
@@ -16,17 +19,19 @@
 //! assert!(Timeouts::from_toml("tick_timeout = 1.0", "x.toml").is_err());
 //! ```
 
+mod config;
 mod control_loop;
 mod follow;
 mod report;
 mod tracking;
 
+pub use config::{check_range, check_range_closed, load_toml, parse_toml, read_toml};
 pub use control_loop::{ControlLoop, DesiredForce, HeartFeed, TickInputs, TickOutput};
-pub use follow::{Beat, Tick, TickFollower, open_session};
+pub use follow::{Beat, Followed, StepFollower, Stepped, Tick, TickFollower, follow, open_session};
 pub use report::{ChannelCounts, ProcessReport};
 pub use tracking::TrackingArgs;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use beatforce_sim::Scenario;
 use serde::Deserialize;
 use std::path::Path;
@@ -57,6 +62,18 @@ pub fn finish(program: &str, result: Result<()>) -> ExitCode {
             ExitCode::from(2)
         }
     }
+}
+
+/// A process's whole `main`: parses the command line (help, version and
+/// usage errors as [`parse_args`]), starts logging ([`init_logging`]), runs
+/// `run` and leaves as [`finish`] says.
+pub fn main<P: clap::Parser>(program: &str, run: impl FnOnce(&P) -> Result<()>) -> ExitCode {
+    let cli = match parse_args::<P>() {
+        Ok(cli) => cli,
+        Err(code) => return code,
+    };
+    init_logging();
+    finish(program, run(&cli))
 }
 
 /// An error and its causes on one line.
@@ -147,35 +164,15 @@ impl Default for Timeouts {
 impl Timeouts {
     /// Parses and validates `text` (`file` names it in errors).
     pub fn from_toml(text: &str, file: &str) -> Result<Self> {
-        let t: Self = toml::from_str(text).map_err(|e| {
-            anyhow::anyhow!(
-                "{file}: {}",
-                e.to_string()
-                    .split_whitespace()
-                    .collect::<Vec<_>>()
-                    .join(" ")
-            )
-        })?;
-        for (key, v) in [
-            ("startup_timeout_s", t.startup_timeout_s),
-            ("tick_timeout_s", t.tick_timeout_s),
-        ] {
-            if !(v.is_finite() && v > 0.0 && v <= 3600.0) {
-                bail!("{file}: {key} = {v} is out of range (0, 3600]");
-            }
-        }
+        let t: Self = parse_toml(text, file)?;
+        check_range(file, "startup_timeout_s", t.startup_timeout_s, 0.0, 3600.0)?;
+        check_range(file, "tick_timeout_s", t.tick_timeout_s, 0.0, 3600.0)?;
         Ok(t)
     }
 
     /// Reads and validates the file at `path`, or the defaults without one.
     pub fn load(path: Option<&Path>) -> Result<Self> {
-        let Some(path) = path else {
-            return Ok(Self::default());
-        };
-        let shown = path.display().to_string();
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("{shown}: cannot read"))?;
-        Self::from_toml(&text, &shown)
+        load_toml(path, Self::from_toml)
     }
 }
 
@@ -185,7 +182,8 @@ mod tests {
 
     #[test]
     fn the_shipped_files_are_the_defaults() {
-        // The processes whose config file is exactly a `Timeouts`.
+        // The processes whose config file is exactly a `Timeouts` (the
+        // console checks its own file too).
         for (name, text) in [
             (
                 "force-controller.toml",
@@ -217,6 +215,23 @@ mod tests {
                 "x.toml: tick_timeout_s = -1 is out of range (0, 3600]",
             ),
             ("tick_timeout_s = \"fast\"", "x.toml: "),
+            ("idle_timeout_s = 3.0", "unknown field `idle_timeout_s`"),
+            (
+                "startup_timeout_s = 0.0",
+                "x.toml: startup_timeout_s = 0 is out of range (0, 3600]",
+            ),
+            (
+                "startup_timeout_s = -5.0",
+                "x.toml: startup_timeout_s = -5 is out of range (0, 3600]",
+            ),
+            (
+                "tick_timeout_s = 4000.0",
+                "x.toml: tick_timeout_s = 4000 is out of range (0, 3600]",
+            ),
+            (
+                "tick_timeout_s = nan",
+                "x.toml: tick_timeout_s = NaN is out of range (0, 3600]",
+            ),
         ] {
             let err = Timeouts::from_toml(text, "x.toml").unwrap_err().to_string();
             assert!(err.contains(needle), "{text}: {err}");

@@ -139,12 +139,7 @@ fn run(cli: &Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
-    let cli = match beatforce_app::parse_args::<Cli>() {
-        Ok(cli) => cli,
-        Err(code) => return code,
-    };
-    beatforce_app::init_logging();
-    beatforce_app::finish("console", run(&cli))
+    beatforce_app::main::<Cli>("console", run)
 }
 
 #[cfg(test)]

@@ -3,8 +3,8 @@
 //! defaults equal the shipped file), every value range-checked with a
 //! one-line error naming the file, the key and the allowed range.
 
-use anyhow::{Context, Result, bail};
-use beatforce_app::Timeouts;
+use anyhow::Result;
+use beatforce_app::{Timeouts, check_range, check_range_closed, load_toml, parse_toml};
 use serde::Deserialize;
 use std::path::Path;
 
@@ -44,49 +44,30 @@ impl Default for DriverConfig {
 impl DriverConfig {
     /// Parses and validates `text` (`file` names it in errors).
     pub fn from_toml(text: &str, file: &str) -> Result<Self> {
-        let c: Self = toml::from_str(text).map_err(|e| {
-            anyhow::anyhow!(
-                "{file}: {}",
-                e.to_string()
-                    .split_whitespace()
-                    .collect::<Vec<_>>()
-                    .join(" ")
-            )
-        })?;
-        for (key, v) in [
-            ("startup_timeout_s", c.startup_timeout_s),
-            ("tick_timeout_s", c.tick_timeout_s),
-        ] {
-            if !(v.is_finite() && v > 0.0 && v <= 3600.0) {
-                bail!("{file}: {key} = {v} is out of range (0, 3600]");
-            }
-        }
-        let v = c.command_timeout_s;
-        if !(v.is_finite() && (0.001..=10.0).contains(&v)) {
-            bail!("{file}: command_timeout_s = {v} is out of range [0.001, 10]");
-        }
-        if c.hold_after_missed > 1000 {
-            bail!(
-                "{file}: hold_after_missed = {} is out of range [0, 1000]",
-                c.hold_after_missed
-            );
-        }
-        let v = c.hold_damping_nm_s_per_rad;
-        if !(v.is_finite() && (0.0..=0.9).contains(&v)) {
-            bail!("{file}: hold_damping_nm_s_per_rad = {v} is out of range [0, 0.9]");
-        }
+        let c: Self = parse_toml(text, file)?;
+        check_range(file, "startup_timeout_s", c.startup_timeout_s, 0.0, 3600.0)?;
+        check_range(file, "tick_timeout_s", c.tick_timeout_s, 0.0, 3600.0)?;
+        check_range_closed(file, "command_timeout_s", c.command_timeout_s, 0.001, 10.0)?;
+        check_range_closed(
+            file,
+            "hold_after_missed",
+            f64::from(c.hold_after_missed),
+            0.0,
+            1000.0,
+        )?;
+        check_range_closed(
+            file,
+            "hold_damping_nm_s_per_rad",
+            c.hold_damping_nm_s_per_rad,
+            0.0,
+            0.9,
+        )?;
         Ok(c)
     }
 
     /// Reads and validates the file at `path`, or the defaults without one.
     pub fn load(path: Option<&Path>) -> Result<Self> {
-        let Some(path) = path else {
-            return Ok(Self::default());
-        };
-        let shown = path.display().to_string();
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("{shown}: cannot read"))?;
-        Self::from_toml(&text, &shown)
+        load_toml(path, Self::from_toml)
     }
 }
 

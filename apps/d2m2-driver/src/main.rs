@@ -640,10 +640,5 @@ fn secs(s: f64) -> Duration {
 }
 
 fn main() -> ExitCode {
-    let cli = match beatforce_app::parse_args::<Cli>() {
-        Ok(cli) => cli,
-        Err(code) => return code,
-    };
-    beatforce_app::init_logging();
-    beatforce_app::finish("d2m2-driver", run(&cli))
+    beatforce_app::main::<Cli>("d2m2-driver", run)
 }

@@ -20,7 +20,8 @@ use std::time::{Duration, Instant};
 
 const STEPS: u64 = 1429; // round(1.0 / 0.0007)
 
-/// A session prefix of one test; its /dev/shm files go when dropped.
+/// A session prefix of one test; its files go when dropped
+/// (`beatforce_ipc::remove_session_files`).
 struct Prefix(String);
 
 impl Prefix {
@@ -31,14 +32,7 @@ impl Prefix {
 
 impl Drop for Prefix {
     fn drop(&mut self) {
-        let start = format!("bf-{}-", self.0);
-        if let Ok(entries) = std::fs::read_dir("/dev/shm") {
-            for e in entries.flatten() {
-                if e.file_name().to_string_lossy().starts_with(&start) {
-                    let _ = std::fs::remove_file(e.path());
-                }
-            }
-        }
+        beatforce_ipc::remove_session_files(&self.0, None);
     }
 }
 

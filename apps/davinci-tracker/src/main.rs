@@ -41,14 +41,13 @@
 //! stdout.
 
 use anyhow::{Context, Result, bail};
-use beatforce_app::{Beat, ProcessReport, SessionArgs, Tick, TickFollower, Timeouts, TrackingArgs};
+use beatforce_app::{Beat, ProcessReport, SessionArgs, TickFollower, Timeouts, TrackingArgs};
 use beatforce_heart::HeartSource;
 use beatforce_ipc::{Channel, ProcessKind, ProcessState, TrackerStatus, TrackingSample};
 use beatforce_sim::{tick_ns, tick_time_s, tracking_emulation};
 use clap::Parser;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::{Duration, Instant};
 
 /// davinci-tracker: the emulated da Vinci tracking of the scenario's heart
 /// motion, published on the driver's tick over iceoryx2.
@@ -123,36 +122,16 @@ fn run(cli: &Cli) -> Result<()> {
         "waiting for the driver"
     );
 
-    let startup = Duration::from_secs_f64(cfg.startup_timeout_s);
-    let tick_timeout = Duration::from_secs_f64(cfg.tick_timeout_s);
     let mut counts = Counts::default();
-    let mut deadline = Instant::now() + startup;
-    let result = (|| -> Result<()> {
-        loop {
-            beat.tick(ProcessState::Running)?;
-            // Slices of ≤ 100 ms, so the heartbeat goes on while idle.
-            let slice = deadline
-                .saturating_duration_since(Instant::now())
-                .min(Duration::from_millis(100));
-            let js = match follower.next(&stop, slice)? {
-                Tick::State(js) => js,
-                Tick::Ended => return Ok(()),
-                Tick::Stopped => {
-                    counts.interrupted = true;
-                    return Ok(());
-                }
-                Tick::Idle if Instant::now() < deadline => continue,
-                Tick::Idle if counts.ticks == 0 => bail!(
-                    "no driver tick on session `{prefix}` within {} s (startup_timeout_s)",
-                    cfg.startup_timeout_s
-                ),
-                Tick::Idle => bail!(
-                    "no driver tick within {} s after {} ticks (tick_timeout_s)",
-                    cfg.tick_timeout_s,
-                    counts.ticks
-                ),
-            };
-            if counts.ticks == 0 {
+    let followed = beatforce_app::follow(
+        &mut follower,
+        &mut beat,
+        &stop,
+        &cfg,
+        "driver tick",
+        prefix,
+        |js, ticks| {
+            if ticks == 0 {
                 tracing::info!(step = js.step, "first tick: tracking");
             }
             let n = usize::try_from(js.step).context("tick step out of range")?;
@@ -181,12 +160,11 @@ fn run(cli: &Cli) -> Result<()> {
                     stats.dropped,
                 ))
                 .with_context(|| format!("tracker status at tick {n}"))?;
-            counts.ticks += 1;
-            deadline = Instant::now() + tick_timeout;
-        }
-    })();
-    beat.goodbye();
-    result?;
+            Ok(())
+        },
+    )?;
+    counts.ticks = followed.ticks;
+    counts.interrupted = followed.interrupted;
     tracing::info!(
         ticks = counts.ticks,
         samples = counts.samples,
@@ -211,12 +189,7 @@ fn run(cli: &Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
-    let cli = match beatforce_app::parse_args::<Cli>() {
-        Ok(cli) => cli,
-        Err(code) => return code,
-    };
-    beatforce_app::init_logging();
-    beatforce_app::finish("davinci-tracker", run(&cli))
+    beatforce_app::main::<Cli>("davinci-tracker", run)
 }
 
 #[cfg(test)]
@@ -260,33 +233,6 @@ mod tests {
         assert_eq!(capture_ns(1_000, 0.0, -1.0), 0, "before the clock's origin");
         assert_eq!(capture_ns(1_000, 1e-6, f64::NAN), 1_000);
         assert_eq!(capture_ns(u64::MAX, 0.0, 1.0), u64::MAX, "a capture ahead");
-    }
-
-    #[test]
-    fn the_shipped_config_is_the_default_and_bad_keys_are_named() {
-        let shipped = include_str!("../../../config/davinci-tracker.toml");
-        assert_eq!(
-            Timeouts::from_toml(shipped, "davinci-tracker.toml").unwrap(),
-            Timeouts::default()
-        );
-        let err = Timeouts::from_toml("idle_timeout_s = 3.0", "t.toml")
-            .unwrap_err()
-            .to_string();
-        assert!(
-            err.contains("t.toml") && err.contains("unknown field `idle_timeout_s`"),
-            "{err}"
-        );
-        for (text, key) in [
-            ("startup_timeout_s = 0.0", "startup_timeout_s"),
-            ("tick_timeout_s = 4000.0", "tick_timeout_s"),
-            ("tick_timeout_s = nan", "tick_timeout_s"),
-        ] {
-            let err = Timeouts::from_toml(text, "t.toml").unwrap_err().to_string();
-            assert!(
-                err.contains("t.toml") && err.contains(key) && err.contains("(0, 3600]"),
-                "{text}: {err}"
-            );
-        }
     }
 
     #[test]

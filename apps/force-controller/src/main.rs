@@ -489,10 +489,5 @@ fn run_real_time(
 }
 
 fn main() -> ExitCode {
-    let cli = match beatforce_app::parse_args::<Cli>() {
-        Ok(cli) => cli,
-        Err(code) => return code,
-    };
-    beatforce_app::init_logging();
-    beatforce_app::finish("force-controller", run(&cli))
+    beatforce_app::main::<Cli>("force-controller", run)
 }

@@ -9,7 +9,7 @@
 //!
 //! The clock is the tracker's status `davinci/operating_state`
 //! (`TrackerStatus { step: n }`, stamp `s_n`, one per driver tick, sent after
-//! that tick's samples): in lockstep every status in order (step 0, 1, 2, …,
+//! that tick's samples), followed with `beatforce_app::StepFollower`: in lockstep every status in order (step 0, 1, 2, …,
 //! each validated at its own simulated instant `step · period_ns`; a skipped
 //! step is an error), in real time the newest. For the status of tick `n`, at
 //! science time `t_n = tick_time_s(scenario, n)`:
@@ -48,19 +48,17 @@
 //! line on stderr and nothing on stdout.
 
 use anyhow::{Context, Result, bail};
-use beatforce_app::{Beat, ProcessReport, SessionArgs, Timeouts, TrackingArgs};
+use beatforce_app::{Beat, ProcessReport, SessionArgs, StepFollower, Timeouts, TrackingArgs};
 use beatforce_estimate::{Estimate, HeartEstimator};
 use beatforce_ipc::{
-    Bounds, Channel, HeartEstimate, Message, ProcessKind, ProcessState, Subscriber,
-    SubscriberOptions, TrackerStatus, TrackingSample, WaitOutcome, monotonic_now_ns,
+    Bounds, Channel, HeartEstimate, Message, ProcessKind, ProcessState, SubscriberOptions,
+    TrackerStatus, TrackingSample, monotonic_now_ns,
 };
 use beatforce_sim::{tick_ns, tick_time_s};
 use clap::Parser;
 use nalgebra::Vector3;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
 
 /// heart-estimator: the online heart-motion estimate of a session, one per
 /// driver tick, from the da Vinci tracking stream over iceoryx2.
@@ -143,93 +141,6 @@ fn unusable_estimate(s_n: u64) -> HeartEstimate {
     )
 }
 
-/// What [`StatusFollower::next`] saw.
-enum Next {
-    Status(TrackerStatus),
-    /// The tracker's publisher left after its first status.
-    Ended,
-    /// SIGINT/SIGTERM.
-    Stopped,
-    /// Nothing within the timeout.
-    Idle,
-}
-
-/// Follows `davinci/operating_state` as `beatforce_app::TickFollower`
-/// follows the driver's joint state: lockstep, every status in order,
-/// validated at its own simulated instant; real time, the newest.
-struct StatusFollower {
-    sub: Subscriber<TrackerStatus>,
-    lockstep: bool,
-    period_ns: u64,
-    next_step: u64,
-    seen_tracker: bool,
-}
-
-impl StatusFollower {
-    fn new(session: &beatforce_ipc::Session, lockstep: bool, period_ns: u64) -> Result<Self> {
-        let opts = if lockstep {
-            SubscriberOptions::new().buffer_size(64)
-        } else {
-            SubscriberOptions::new()
-        };
-        Ok(Self {
-            sub: session.subscriber::<TrackerStatus>(Channel::DavinciOperatingState, opts)?,
-            lockstep,
-            period_ns,
-            next_step: 0,
-            seen_tracker: false,
-        })
-    }
-
-    /// Waits up to `timeout` (in slices of ≤ 50 ms, so a signal is seen).
-    fn next(&mut self, stop: &AtomicBool, timeout: Duration) -> Result<Next> {
-        let deadline = Instant::now() + timeout;
-        loop {
-            if let Some(s) = self.take()? {
-                self.seen_tracker = true;
-                return Ok(Next::Status(s));
-            }
-            if stop.load(Ordering::SeqCst) {
-                return Ok(Next::Stopped);
-            }
-            let now = Instant::now();
-            if now >= deadline {
-                return Ok(Next::Idle);
-            }
-            if let WaitOutcome::PublisherLeft = self
-                .sub
-                .wait_until(deadline.min(now + Duration::from_millis(50)))?
-                && self.seen_tracker
-            {
-                if let Some(s) = self.take()? {
-                    return Ok(Next::Status(s));
-                }
-                return Ok(Next::Ended);
-            }
-        }
-    }
-
-    fn take(&mut self) -> Result<Option<TrackerStatus>> {
-        if self.lockstep {
-            let now_ns = self.next_step.saturating_mul(self.period_ns);
-            match self.sub.try_receive(now_ns)? {
-                Some(s) if s.step == self.next_step => {
-                    self.next_step += 1;
-                    Ok(Some(s))
-                }
-                Some(s) => bail!(
-                    "lockstep: tracker status of tick {} arrived while tick {} was expected",
-                    s.step,
-                    self.next_step
-                ),
-                None => Ok(None),
-            }
-        } else {
-            Ok(self.sub.receive_latest(monotonic_now_ns())?)
-        }
-    }
-}
-
 /// What the loop counted.
 #[derive(Debug, Default)]
 struct Counts {
@@ -272,7 +183,13 @@ fn run(cli: &Cli) -> Result<()> {
             .buffer_size(cp.settings().subscriber_max_buffer_size)
             .bounds(cp_bounds),
     )?;
-    let mut statuses = StatusFollower::new(&session, lockstep, tick_ns(&scenario, 1))?;
+    let mut statuses = StepFollower::<TrackerStatus>::on(
+        &session,
+        Channel::DavinciOperatingState,
+        "tracker status of tick",
+        lockstep,
+        tick_ns(&scenario, 1),
+    )?;
     let mut est_pub = session.publisher::<HeartEstimate>(Channel::HeartEstimate)?;
     let est_bounds = Channel::HeartEstimate.bounds();
     let mut state = estimator.initial_state();
@@ -285,35 +202,16 @@ fn run(cli: &Cli) -> Result<()> {
         "waiting for the tracker"
     );
 
-    let startup = Duration::from_secs_f64(cfg.startup_timeout_s);
-    let tick_timeout = Duration::from_secs_f64(cfg.tick_timeout_s);
     let mut counts = Counts::default();
-    let mut deadline = Instant::now() + startup;
-    let result = (|| -> Result<()> {
-        loop {
-            beat.tick(ProcessState::Running)?;
-            let slice = deadline
-                .saturating_duration_since(Instant::now())
-                .min(Duration::from_millis(100));
-            let status = match statuses.next(&stop, slice)? {
-                Next::Status(s) => s,
-                Next::Ended => return Ok(()),
-                Next::Stopped => {
-                    counts.interrupted = true;
-                    return Ok(());
-                }
-                Next::Idle if Instant::now() < deadline => continue,
-                Next::Idle if counts.ticks == 0 => bail!(
-                    "no tracker status on session `{prefix}` within {} s (startup_timeout_s)",
-                    cfg.startup_timeout_s
-                ),
-                Next::Idle => bail!(
-                    "no tracker status within {} s after {} ticks (tick_timeout_s)",
-                    cfg.tick_timeout_s,
-                    counts.ticks
-                ),
-            };
-            if counts.ticks == 0 {
+    let followed = beatforce_app::follow(
+        &mut statuses,
+        &mut beat,
+        &stop,
+        &cfg,
+        "tracker status",
+        prefix,
+        |status, ticks| {
+            if ticks == 0 {
                 tracing::info!(step = status.step, "first tracker status: estimating");
             }
             let n = usize::try_from(status.step).context("tracker step out of range")?;
@@ -347,12 +245,11 @@ fn run(cli: &Cli) -> Result<()> {
                 tracing::info!(t_s = t_n, "the estimate is usable");
             }
             counts.rejected_outliers = estimator.status(&state).rejected_outliers;
-            counts.ticks += 1;
-            deadline = Instant::now() + tick_timeout;
-        }
-    })();
-    beat.goodbye();
-    result?;
+            Ok(())
+        },
+    )?;
+    counts.ticks = followed.ticks;
+    counts.interrupted = followed.interrupted;
     if counts.unusable > 0 {
         tracing::warn!(
             ticks = counts.unusable,
@@ -371,7 +268,7 @@ fn run(cli: &Cli) -> Result<()> {
         .published(Channel::HeartEstimate, est_pub.sent())
         .published(beat.channel(), beat.sent())
         .received(Channel::DavinciMeasuredCp, samples.stats())
-        .received(Channel::DavinciOperatingState, statuses.sub.stats());
+        .received(Channel::DavinciOperatingState, statuses.stats());
     report.interrupted = counts.interrupted;
     report.details = serde_json::json!({
         "ticks": counts.ticks,
@@ -383,12 +280,7 @@ fn run(cli: &Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
-    let cli = match beatforce_app::parse_args::<Cli>() {
-        Ok(cli) => cli,
-        Err(code) => return code,
-    };
-    beatforce_app::init_logging();
-    beatforce_app::finish("heart-estimator", run(&cli))
+    beatforce_app::main::<Cli>("heart-estimator", run)
 }
 
 #[cfg(test)]
@@ -485,31 +377,5 @@ mod tests {
         est.motion.velocity_m_s.x = f64::NAN;
         assert!(wire_estimate(7, &est, &b).is_none());
         assert!(unusable_estimate(7).check_content(&b).is_ok());
-    }
-
-    #[test]
-    fn the_shipped_config_is_the_default_and_bad_keys_are_named() {
-        let shipped = include_str!("../../../config/heart-estimator.toml");
-        assert_eq!(
-            Timeouts::from_toml(shipped, "heart-estimator.toml").unwrap(),
-            Timeouts::default()
-        );
-        let err = Timeouts::from_toml("timeout_s = 3.0", "e.toml")
-            .unwrap_err()
-            .to_string();
-        assert!(
-            err.contains("e.toml") && err.contains("unknown field `timeout_s`"),
-            "{err}"
-        );
-        for (text, key) in [
-            ("startup_timeout_s = -5.0", "startup_timeout_s"),
-            ("tick_timeout_s = 0.0", "tick_timeout_s"),
-        ] {
-            let err = Timeouts::from_toml(text, "e.toml").unwrap_err().to_string();
-            assert!(
-                err.contains("e.toml") && err.contains(key) && err.contains("(0, 3600]"),
-                "{text}: {err}"
-            );
-        }
     }
 }

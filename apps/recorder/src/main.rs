@@ -38,7 +38,7 @@
 //! ```
 
 use anyhow::{Context, Result, bail};
-use beatforce_app::{Beat, ProcessReport, SessionArgs, TrackingArgs};
+use beatforce_app::{Beat, ProcessReport, SessionArgs, TrackingArgs, check_range};
 use beatforce_control::LawKind;
 use beatforce_ipc::{
     Channel, ConsoleCommand, ControllerState, HeartEstimate, HeartTruth, Heartbeat, JointState,
@@ -110,34 +110,14 @@ impl Default for Config {
 
 impl Config {
     fn from_toml(text: &str, file: &str) -> Result<Self> {
-        let c: Self = toml::from_str(text).map_err(|e| {
-            anyhow::anyhow!(
-                "{file}: {}",
-                e.to_string()
-                    .split_whitespace()
-                    .collect::<Vec<_>>()
-                    .join(" ")
-            )
-        })?;
-        for (key, v, max) in [
-            ("drain_period_s", c.drain_period_s, 0.1),
-            ("startup_timeout_s", c.startup_timeout_s, 3600.0),
-        ] {
-            if !(v.is_finite() && v > 0.0 && v <= max) {
-                bail!("{file}: {key} = {v} is out of range (0, {max}]");
-            }
-        }
+        let c: Self = beatforce_app::parse_toml(text, file)?;
+        check_range(file, "drain_period_s", c.drain_period_s, 0.0, 0.1)?;
+        check_range(file, "startup_timeout_s", c.startup_timeout_s, 0.0, 3600.0)?;
         Ok(c)
     }
 
     fn load(path: Option<&Path>) -> Result<Self> {
-        let Some(path) = path else {
-            return Ok(Self::default());
-        };
-        let shown = path.display().to_string();
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("{shown}: cannot read"))?;
-        Self::from_toml(&text, &shown)
+        beatforce_app::load_toml(path, Self::from_toml)
     }
 }
 
@@ -328,12 +308,7 @@ fn run(cli: &Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
-    let cli = match beatforce_app::parse_args::<Cli>() {
-        Ok(cli) => cli,
-        Err(code) => return code,
-    };
-    beatforce_app::init_logging();
-    beatforce_app::finish("recorder", run(&cli))
+    beatforce_app::main::<Cli>("recorder", run)
 }
 
 #[cfg(test)]

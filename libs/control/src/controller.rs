@@ -196,19 +196,37 @@ impl ForceController {
 
         // Eq (6): F_a = Λ̂ẍ + μ̂ + p̂ + F̂_e, with F̂_e = s∘F (force ON the tissue).
         let accel = s.component_mul(&out.u_m_s2);
-        let f_task = os.lambda * accel + os.mu + os.p + s.component_mul(&out.force_used_n);
-        let tau_null = robot.posture_torque(q, qd, &cfg.posture) + os.gravity_torque;
+        let contact = s.component_mul(&out.force_used_n);
+        out.tau_nm = self.linearised_torque(&os, q, qd, &accel, &contact);
+        out
+    }
+
+    /// Eq (6) and the null space: the joint torque giving the tip the
+    /// acceleration `accel` (base frame) against the contact force on the
+    /// tissue `contact_n` (base frame), with posture control and gravity in
+    /// the null space and the friction model. Shared with
+    /// [`crate::hybrid::HybridController`].
+    pub(crate) fn linearised_torque(
+        &self,
+        os: &beatforce_d2m2::OperationalSpace,
+        q: &Vector5,
+        qd: &Vector5,
+        accel: &Vector3<f64>,
+        contact_n: &Vector3<f64>,
+    ) -> Vector5 {
+        let cfg = &self.config;
+        let f_task = os.lambda * accel + os.mu + os.p + contact_n;
+        let tau_null = self.robot.posture_torque(q, qd, &cfg.posture) + os.gravity_torque;
         let mut tau = os.joint_torque(&f_task, &tau_null);
         if cfg.compensate_friction {
-            tau += robot.friction_torque(qd);
+            tau += self.robot.friction_torque(qd);
         }
-        out.tau_nm = tau;
-        out
+        tau
     }
 
     /// Gravity compensation plus joint damping: what the controller commands
     /// when its model cannot be evaluated.
-    fn safe_hold(&self, q: &Vector5, qd: &Vector5) -> ControllerOutput {
+    pub(crate) fn safe_hold(&self, q: &Vector5, qd: &Vector5) -> ControllerOutput {
         let damping = self.config.posture.damping_nm_s_per_rad.component_mul(qd);
         let tau = if q.iter().chain(qd.iter()).all(|v| v.is_finite()) {
             self.robot.gravity_torque(q) - damping

@@ -13,6 +13,12 @@
 //! * [`controller`]: three axes, the force guard and the feedback
 //!   linearisation of the D2M2 (eq 6/17) with null-space posture control.
 //! * [`guard`]: the law-independent force limit.
+//! * [`modes`]: the console's mode machine (Free, Approach, Contact,
+//!   Retract, Hold, Fault) with C¹ blends of every transition.
+//! * [`hybrid`]: the blended position / contact-force controller the
+//!   console drives: PD position control tangentially (and along the normal
+//!   outside Contact), the force law along the normal in Contact, bumpless
+//!   entry, the same linearisation and guard as [`controller`].
 //! * [`analysis`]: the linearised closed loop and its eigenvalues.
 //!
 //! ## kb-dob: why it is unbiased, and why it is stable
@@ -86,7 +92,9 @@ pub mod controller;
 pub mod gains;
 pub mod gate;
 pub mod guard;
+pub mod hybrid;
 pub mod law;
+pub mod modes;
 
 pub use controller::{
     ControllerConfig, ControllerInput, ControllerOutput, ControllerState, ForceController,
@@ -95,7 +103,13 @@ pub use controller::{
 pub use gains::ForceGains;
 pub use gate::FeedForwardGate;
 pub use guard::{GuardSettings, GuardState};
+pub use hybrid::{
+    HybridConfig, HybridController, HybridInput, HybridOutput, HybridState, PositionGains,
+};
 pub use law::{AxisInput, AxisLaw, AxisOutput, AxisState, LawKind, LawSettings};
+pub use modes::{
+    Mode, ModeConfig, ModeConfigError, ModeInputs, ModeMachine, ModeOutput, ModeRequest, ModeState,
+};
 
 /// Why a controller cannot be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -113,4 +127,7 @@ pub enum ControlError {
     /// The controller's model is unusable.
     #[error("controller model: {0}")]
     Model(String),
+    /// The mode machine's settings are unusable.
+    #[error("{0}")]
+    Modes(#[from] ModeConfigError),
 }

@@ -16,6 +16,21 @@
 //! - No I/O, no clocks: the caller reads files and passes the heart source.
 //! - The metrics use the *true* contact force, not the measurement.
 //!
+//! ## Console-driven runs
+//!
+//! A scenario with a `[console]` table (`config/scenarios/console-contact.toml`)
+//! runs the surgeon's timeline ([`console`], the same model and TOML format
+//! as the `console` process, which re-exports it) in process against
+//! `beatforce_control::HybridController` instead of the force controller on
+//! the `[command]`. Decisions: the surface starts `surface_gap_m` below the
+//! tool along the normal (the plant's contact origin moves, the robot still
+//! starts at home); `tissue.tangential = "free"` removes the tissue along
+//! the other axes (the tool slides on the surface); the contact origin the
+//! force law uses is latched by the controller at contact detection, not
+//! given; the run reports [`ContactMetrics`] from the true force and tip
+//! (`RunResult::contact`), with Contact's entry counted as a force change
+//! that starts after the entry blend.
+//!
 //! ## Example
 //! ```
 //! use beatforce_sim::{RunOptions, Scenario, Simulation};
@@ -28,6 +43,7 @@
 //! assert!((last.force_n[2] - 4.0).abs() < 0.05);
 //! ```
 
+pub mod console;
 pub mod heart_profile;
 pub mod plant;
 pub mod run;
@@ -36,8 +52,8 @@ pub mod scenario;
 pub use heart_profile::HeartProfile;
 pub use plant::{Contact, Plant, PlantState};
 pub use run::{
-    AxisMetrics, EstimatedHeart, RunOptions, RunResult, Sensed, SimError, Simulation, TracePoint,
-    World, build_controller, contact_origin_m, estimate_input, tick_ns, tick_time_s,
-    tracking_emulation,
+    AxisMetrics, ContactMetrics, EstimatedHeart, RunOptions, RunResult, Sensed, SimError,
+    Simulation, TracePoint, World, build_controller, build_hybrid_controller, contact_origin_m,
+    estimate_input, tick_ns, tick_time_s, tracking_emulation,
 };
-pub use scenario::{Scenario, ScenarioError};
+pub use scenario::{Console, Scenario, ScenarioError};

@@ -46,6 +46,8 @@ pub struct Plant {
     tissue: [KelvinBoltzmann; 3],
     into_tissue: Vector3<f64>,
     unilateral: [bool; 3],
+    /// Per axis: no tissue at all (the tool slides freely).
+    free: [bool; 3],
     contact_origin_m: Vector3<f64>,
     substeps: usize,
     sub_period_s: f64,
@@ -91,10 +93,23 @@ impl Plant {
             tissue: [mk(tissue[0])?, mk(tissue[1])?, mk(tissue[2])?],
             into_tissue: Vector3::from(into_tissue),
             unilateral,
+            free: [false; 3],
             contact_origin_m,
             substeps,
             sub_period_s,
         })
+    }
+
+    /// The same plant with no tissue force on the axes marked `free` (the
+    /// tool slides on the surface along them).
+    pub fn with_free_axes(mut self, free: [bool; 3]) -> Self {
+        self.free = free;
+        self
+    }
+
+    /// The surface point at rest (the tip where contact begins), m.
+    pub fn contact_origin_m(&self) -> Vector3<f64> {
+        self.contact_origin_m
     }
 
     /// The true robot.
@@ -129,7 +144,7 @@ impl Plant {
         let mut touching = [true; 3];
         for i in 0..3 {
             let f = self.tissue[i].force_n(&tissue[i], Deformation::new(x[i], xd[i]));
-            touching[i] = !self.unilateral[i] || f > 0.0;
+            touching[i] = !self.free[i] && (!self.unilateral[i] || f > 0.0);
             force[i] = if touching[i] { f } else { 0.0 };
         }
         Contact {

@@ -8,6 +8,7 @@
 //! computation delay (the lockstep multi-process session reproduces exactly
 //! this order).
 
+use crate::console::{ConsoleInput, Timeline};
 use crate::heart_profile::HeartProfile;
 use crate::plant::{Contact, Plant, PlantState};
 use crate::scenario::{Scenario, axis_index};
@@ -16,6 +17,9 @@ use beatforce_control::{AxisLaw, ControlError};
 use beatforce_control::{
     ControllerConfig, ControllerInput, ControllerState, ForceController, ForceGains, GuardSettings,
     HeartInput, LawSettings,
+};
+use beatforce_control::{
+    HybridConfig, HybridController, HybridInput, Mode, ModeConfig, PositionGains,
 };
 use beatforce_d2m2::{D2m2, D2m2Error, PostureGains, Vector3};
 use beatforce_estimate::{AnyEstimator, HeartEstimator};
@@ -39,6 +43,45 @@ pub enum SimError {
     /// The tracking emulation's settings are out of range.
     #[error("tracking: {0}")]
     Tracking(#[from] beatforce_heart::ParamError),
+    /// The scenario's console script is missing or invalid.
+    #[error("console: {0}")]
+    Console(String),
+}
+
+/// The metrics of a console-driven run (the scenario's `[console]`), from
+/// the *true* contact force and tip, along the surface normal `n`.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ContactMetrics {
+    /// RMS of true normal force − the surgeon's desired force over the ticks
+    /// in Contact, leaving out `settle_s` after each change of the desired
+    /// force and after the entry blend (`blend_s + settle_s` from entering
+    /// Contact), N.
+    pub normal_force_rms_n: f64,
+    /// RMS over the ticks in Contact of the tangential distance between the
+    /// tip relative to the true heart point and the surgeon's (re-indexed)
+    /// setpoint, mm.
+    pub tangential_tracking_rms_mm: f64,
+    /// Largest true normal force of the run, N.
+    pub peak_force_n: f64,
+    /// Largest |ΔF|/h of the true normal force between ticks, N/s.
+    pub peak_force_rate_n_s: f64,
+    /// Largest change of any joint torque command between ticks, N·m.
+    pub max_torque_step_nm: f64,
+    /// Ticks spent in Contact.
+    pub contact_ticks: usize,
+    /// Every mode the controller entered and when, s.
+    pub transitions: Vec<(f64, Mode)>,
+}
+
+struct ContactAccumulator {
+    force: Moments,
+    tangential_sq: f64,
+    tangential_count: usize,
+    last_force: Option<f64>,
+    last_tau: Option<beatforce_d2m2::Vector5>,
+    last_desired: f64,
+    excluded_until_s: f64,
+    metrics: ContactMetrics,
 }
 
 /// The heart motion the controller gets from an estimator instead of the
@@ -103,6 +146,9 @@ pub struct RunResult {
     pub estimate_usable_at_s: Option<f64>,
     /// When and why the run stopped early (the plant diverged), if it did.
     pub stopped: Option<(f64, String)>,
+    /// A console-driven run's metrics (only when the scenario has a
+    /// `[console]` script).
+    pub contact: Option<ContactMetrics>,
     /// Decimated trace.
     pub trace: Vec<TracePoint>,
 }
@@ -151,6 +197,30 @@ pub fn build_controller(scenario: &Scenario, robot: &D2m2) -> Result<ForceContro
     };
     let model = robot.with_inertia_scaled(scenario.robot.model_mass_scale)?;
     Ok(ForceController::new(model, config)?)
+}
+
+/// The blended position / contact-force controller of a console scenario
+/// (the force controller's settings of [`build_controller`], the mode
+/// machine's defaults on the scenario's normal axis and force limit).
+pub fn build_hybrid_controller(
+    scenario: &Scenario,
+    robot: &D2m2,
+) -> Result<HybridController, SimError> {
+    let force = build_controller(scenario, robot)?;
+    let n = axis_index(&scenario.tissue.unilateral_axis).unwrap_or(2);
+    let modes = ModeConfig {
+        normal_axis: n,
+        into_tissue: scenario.robot.into_tissue[n],
+        force_limit_n: scenario.controller.force_limit_n,
+        max_desired_force_n: scenario.controller.force_limit_n,
+        ..ModeConfig::default()
+    };
+    let config = HybridConfig {
+        force: force.config().clone(),
+        modes,
+        position: PositionGains::default(),
+    };
+    Ok(HybridController::new(force.robot().clone(), config)?)
 }
 
 /// The tip position at first contact: the tip at the robot's home posture,
@@ -211,6 +281,7 @@ pub struct Simulation {
     scenario: Scenario,
     plant: Plant,
     controller: ForceController,
+    console: Option<(HybridController, Timeline)>,
     q0: beatforce_d2m2::Vector5,
     contact_origin_m: Vector3<f64>,
 }
@@ -344,20 +415,39 @@ impl Simulation {
         if let Some(i) = axis_index(&scenario.tissue.unilateral_axis) {
             unilateral[i] = true;
         }
+        let mut surface_m = contact_origin_m;
+        let mut console = None;
+        let mut free = [false; 3];
+        if let Some(c) = &scenario.console {
+            let n = axis_index(&scenario.tissue.unilateral_axis).unwrap_or(2);
+            surface_m[n] += scenario.robot.into_tissue[n] * c.surface_gap_m;
+            let text = match &scenario.console_script {
+                Some(t) => t.clone(),
+                None => Timeline::load_text(&c.script).map_err(|e| SimError::Console(e.0))?,
+            };
+            let timeline = Timeline::from_toml(&text, &c.script, contact_origin_m.into())
+                .map_err(|e| SimError::Console(e.0))?;
+            console = Some((build_hybrid_controller(scenario, robot)?, timeline));
+        }
+        if scenario.tissue.tangential == "free" {
+            free = unilateral.map(|u| !u);
+        }
         let plant = Plant::new(
             robot.clone(),
             [scenario.tissue_params(); 3],
             scenario.robot.into_tissue,
             unilateral,
-            contact_origin_m,
+            surface_m,
             h,
             scenario.plant_substeps,
-        )?;
+        )?
+        .with_free_axes(free);
         let controller = build_controller(scenario, robot)?;
         Ok(Self {
             scenario: scenario.clone(),
             plant,
             controller,
+            console,
             q0,
             contact_origin_m,
         })
@@ -423,6 +513,15 @@ impl Simulation {
         let mut world = self.world(heart);
         let steps = world.steps();
         let mut ctrl_state: ControllerState = self.controller.initial_state();
+        let settle_s = sc.console.as_ref().map_or(0.0, |c| c.settle_s);
+        let mut console = self.console.as_ref().map(|(hybrid, timeline)| {
+            (
+                hybrid,
+                timeline.clone(),
+                hybrid.initial_state(),
+                ContactAccumulator::new(),
+            )
+        });
         let mut result = RunResult {
             law: sc.law().name(),
             axes: [AxisMetrics::default(); 3],
@@ -432,6 +531,7 @@ impl Simulation {
             torque_saturated_steps: 0,
             estimate_usable_at_s: None,
             stopped: None,
+            contact: None,
             trace: Vec::with_capacity(steps.checked_div(opts.trace_every).map_or(0, |n| n + 1)),
         };
         for n in 0..steps {
@@ -459,22 +559,63 @@ impl Simulation {
                 }
                 _ => truth_input,
             };
-            let input = ControllerInput {
-                q_rad: sensed.q_rad,
-                qd_rad_s: sensed.qd_rad_s,
-                tip_force_n: measured,
-                heart: heart_input,
-                contact_origin_m: self.contact_origin_m,
-                force_desired_n: Vector3::from(desired),
+            let (tau_nm, model_fault, guard_tripped, desired) = match console.as_mut() {
+                Some((hybrid, timeline, state, acc)) => {
+                    let frame = timeline.command(t);
+                    let n = hybrid.machine().config().normal_axis;
+                    let out = hybrid.step(
+                        state,
+                        &HybridInput {
+                            q_rad: sensed.q_rad,
+                            qd_rad_s: sensed.qd_rad_s,
+                            tip_force_n: measured,
+                            heart: heart_input,
+                            request: frame.mode,
+                            deadman: frame.deadman,
+                            clutch: frame.clutch,
+                            tip_setpoint_m: Vector3::from(frame.tip_setpoint_m),
+                            desired_force_n: frame.desired_force_n[n],
+                            console_stale: false,
+                            input_stale: false,
+                        },
+                    );
+                    acc.observe(
+                        t,
+                        h,
+                        n,
+                        &sensed,
+                        frame.desired_force_n[n],
+                        &out,
+                        hybrid.machine().config().blend_s,
+                        settle_s,
+                    );
+                    (
+                        out.tau_nm,
+                        out.model_fault,
+                        out.guard_tripped,
+                        frame.desired_force_n,
+                    )
+                }
+                None => {
+                    let input = ControllerInput {
+                        q_rad: sensed.q_rad,
+                        qd_rad_s: sensed.qd_rad_s,
+                        tip_force_n: measured,
+                        heart: heart_input,
+                        contact_origin_m: self.contact_origin_m,
+                        force_desired_n: Vector3::from(desired),
+                    };
+                    let out = self.controller.step(&mut ctrl_state, &input);
+                    (out.tau_nm, out.model_fault, out.guard_tripped, desired)
+                }
             };
-            let out = self.controller.step(&mut ctrl_state, &input);
-            if out.model_fault {
+            if model_fault {
                 result.model_faults += 1;
             }
-            if self.plant.robot().clamp_torque(&out.tau_nm) != out.tau_nm {
+            if self.plant.robot().clamp_torque(&tau_nm) != tau_nm {
                 result.torque_saturated_steps += 1;
             }
-            if out.guard_tripped && result.guard_tripped_at_s.is_none() {
+            if guard_tripped && result.guard_tripped_at_s.is_none() {
                 result.guard_tripped_at_s = Some(t);
             }
             if opts.trace_every > 0 && n % opts.trace_every == 0 {
@@ -488,12 +629,13 @@ impl Simulation {
                 });
             }
             result.steps = n + 1;
-            if let Err(e) = world.apply(&out.tau_nm) {
+            if let Err(e) = world.apply(&tau_nm) {
                 result.stopped = Some((t, e.to_string()));
                 break;
             }
         }
         result.axes = world.metrics();
+        result.contact = console.map(|(_, _, _, acc)| acc.finish());
         Ok(result)
     }
 
@@ -539,6 +681,79 @@ impl Moments {
         } else {
             (self.sum_sq / self.count as f64).sqrt()
         }
+    }
+}
+
+impl ContactAccumulator {
+    fn new() -> Self {
+        Self {
+            force: Moments::default(),
+            tangential_sq: 0.0,
+            tangential_count: 0,
+            last_force: None,
+            last_tau: None,
+            last_desired: 0.0,
+            excluded_until_s: 0.0,
+            metrics: ContactMetrics::default(),
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn observe(
+        &mut self,
+        t: f64,
+        h: f64,
+        n: usize,
+        sensed: &Sensed,
+        desired_n: f64,
+        out: &beatforce_control::HybridOutput,
+        blend_s: f64,
+        settle_s: f64,
+    ) {
+        let m = &mut self.metrics;
+        let f = sensed.contact.force_n[n];
+        m.peak_force_n = m.peak_force_n.max(f);
+        if let Some(last) = self.last_force {
+            m.peak_force_rate_n_s = m.peak_force_rate_n_s.max((f - last).abs() / h);
+        }
+        self.last_force = Some(f);
+        if let Some(last) = self.last_tau {
+            m.max_torque_step_nm = m.max_torque_step_nm.max((out.tau_nm - last).amax());
+        }
+        self.last_tau = Some(out.tau_nm);
+        if out.modes.entered || m.transitions.is_empty() {
+            m.transitions.push((t, out.modes.mode));
+            if out.modes.mode == Mode::Contact {
+                self.excluded_until_s = self.excluded_until_s.max(t + blend_s + settle_s);
+            }
+        }
+        if desired_n != self.last_desired {
+            self.excluded_until_s = self.excluded_until_s.max(t + settle_s);
+            self.last_desired = desired_n;
+        }
+        if out.modes.mode == Mode::Contact {
+            m.contact_ticks += 1;
+            if t >= self.excluded_until_s {
+                self.force.add(f - desired_n);
+            }
+            let mut e2 = 0.0;
+            for i in (0..3).filter(|i| *i != n) {
+                let rel = sensed.contact.tip_m[i] - sensed.heart.position_m[i];
+                e2 += (rel - out.modes.setpoint_m[i]).powi(2);
+            }
+            self.tangential_sq += e2;
+            self.tangential_count += 1;
+        }
+    }
+
+    fn finish(mut self) -> ContactMetrics {
+        self.metrics.normal_force_rms_n = self.force.rms();
+        self.metrics.tangential_tracking_rms_mm = if self.tangential_count == 0 {
+            0.0
+        } else {
+            1e3 * (self.tangential_sq / self.tangential_count as f64).sqrt()
+        };
+        self.metrics
     }
 }
 

@@ -34,6 +34,43 @@ pub struct Scenario {
     pub robot: Robot,
     /// What is measured.
     pub metrics: Metrics,
+    /// A console-driven run: the surgeon's script drives the blended
+    /// position / contact-force controller (absent: the force controller
+    /// on the [`Command`]).
+    #[serde(default)]
+    pub console: Option<Console>,
+    /// The console script's text, read by [`Scenario::load`] /
+    /// [`Scenario::bundled`] (or set by the caller).
+    #[serde(skip)]
+    pub console_script: Option<String>,
+}
+
+/// A console-driven run.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Console {
+    /// The surgeon's timeline (`crate::console`): a bundled script by its
+    /// repository path, or a path relative to the working directory.
+    pub script: String,
+    /// How far below the tool the surface starts along the normal, m
+    /// (default 0.01).
+    #[serde(default = "default_gap")]
+    pub surface_gap_m: f64,
+    /// Left out of `normal_force_rms_n` after each force change, s (default 0.3).
+    #[serde(default = "default_settle")]
+    pub settle_s: f64,
+}
+
+fn default_gap() -> f64 {
+    0.01
+}
+
+fn default_settle() -> f64 {
+    0.3
+}
+
+fn default_tangential() -> String {
+    "tissue".to_owned()
 }
 
 /// The desired force: a step, then pulses on top.
@@ -81,6 +118,11 @@ pub struct Tissue {
     /// The surface normal (`x`, `y`, `z`): the tissue pushes but never pulls
     /// along it.
     pub unilateral_axis: String,
+    /// The two other axes: `tissue` (the same tissue, bilateral: the paper's
+    /// study, the default) or `free` (no tissue force: the tool slides on
+    /// the surface).
+    #[serde(default = "default_tangential")]
+    pub tangential: String,
 }
 
 /// The controller and its model of the tissue.
@@ -167,6 +209,9 @@ pub enum ScenarioError {
         /// What the TOML parser said, on one line.
         message: String,
     },
+    /// The console script cannot be used.
+    #[error("{0}")]
+    Script(String),
     /// A value out of range.
     #[error("{file}: {key} = {value} is out of range {range}")]
     Range {
@@ -290,6 +335,26 @@ impl Scenario {
                 format!("{:?}", t.unilateral_axis),
                 "x | y | z",
             ));
+        }
+        if !["tissue", "free"].contains(&t.tangential.as_str()) {
+            return Err(err(
+                "tissue.tangential",
+                format!("{:?}", t.tangential),
+                "tissue | free",
+            ));
+        }
+        if let Some(c) = &self.console {
+            within(
+                "console.surface_gap_m",
+                c.surface_gap_m,
+                0.0,
+                0.1,
+                "[0, 0.1]",
+            )?;
+            within("console.settle_s", c.settle_s, 0.0, 10.0, "[0, 10]")?;
+            if c.script.trim().is_empty() {
+                return Err(err("console.script", "\"\"".into(), "a script path"));
+            }
         }
         let k = &self.controller;
         if LawKind::from_name(&k.law).is_none() {
@@ -448,6 +513,10 @@ pub const BUNDLED: &[(&str, &str)] = &[
         "paper-fig7",
         include_str!("../../../config/scenarios/paper-fig7.toml"),
     ),
+    (
+        "console-contact",
+        include_str!("../../../config/scenarios/console-contact.toml"),
+    ),
 ];
 
 impl Scenario {
@@ -466,15 +535,27 @@ impl Scenario {
                 .collect::<Vec<_>>()
                 .join(", "),
         })?;
-        Self::from_toml(&text, name_or_path)
+        Self::from_toml(&text, name_or_path)?.with_console_script()
+    }
+
+    /// Reads the `[console]` script (bundled or a file) into
+    /// `console_script` and checks that it parses.
+    pub fn with_console_script(mut self) -> Result<Self, ScenarioError> {
+        if let Some(c) = &self.console {
+            let text = crate::console::Timeline::load_text(&c.script)
+                .map_err(|e| ScenarioError::Script(e.to_string()))?;
+            crate::console::Timeline::from_toml(&text, &c.script, [0.0; 3])
+                .map_err(|e| ScenarioError::Script(e.to_string()))?;
+            self.console_script = Some(text);
+        }
+        Ok(self)
     }
 
     /// A bundled scenario by name.
     pub fn bundled(name: &str) -> Option<Result<Self, ScenarioError>> {
-        BUNDLED
-            .iter()
-            .find(|(n, _)| *n == name)
-            .map(|(n, text)| Self::from_toml(text, &format!("config/scenarios/{n}.toml")))
+        BUNDLED.iter().find(|(n, _)| *n == name).map(|(n, text)| {
+            Self::from_toml(text, &format!("config/scenarios/{n}.toml"))?.with_console_script()
+        })
     }
 }
 
