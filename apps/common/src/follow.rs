@@ -311,3 +311,72 @@ impl Beat {
         Channel::Heartbeat(self.publisher.kind())
     }
 }
+
+/// The wire capture time of something that happened at science time
+/// `at_s`, published on the tick of science time `t_n` stamped `s_n`:
+/// `s_n − round((t_n − at_s)·1e9)`, saturated to the `u64` range (only an
+/// instant before the clock's origin could leave it; a NaN lag counts as 0).
+/// The inverse is [`science_time_s`]; the round trip is exact to 1 ns.
+pub fn wire_time_ns(s_n: u64, t_n: f64, at_s: f64) -> u64 {
+    let lag_ns = ((t_n - at_s) * 1e9).round();
+    // `as` from f64 saturates (and maps NaN to 0): no overflow possible.
+    let ns = i128::from(s_n) - lag_ns as i128;
+    ns.clamp(0, i128::from(u64::MAX)) as u64
+}
+
+/// The science time of the wire capture time `capture_ns`, seen on the tick
+/// of science time `t_n` stamped `s_n`: `t_n − (s_n − capture_ns)·1e-9`
+/// (the difference taken in i128: signed and exact, so a capture stamped
+/// after `s_n` lies ahead of `t_n`, and large monotonic stamps keep their
+/// precision).
+pub fn science_time_s(s_n: u64, t_n: f64, capture_ns: u64) -> f64 {
+    t_n - (i128::from(s_n) - i128::from(capture_ns)) as f64 * 1e-9
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wire_and_science_times_round_trip_within_a_nanosecond() {
+        let mut worst = 0.0f64;
+        // 25 and 30 Hz frames delivered 0, 50 and 200 ms late, on ticks
+        // over 100 s, and far out (a day of simulated time).
+        for n in (0..143_000usize).step_by(7).chain([123_456_789]) {
+            let t_n = n as f64 * 0.0007;
+            let s_n = n as u64 * 700_000;
+            for (rate_hz, latency_s) in [(25.0, 0.05), (30.0, 0.0), (30.0, 0.2)] {
+                let k = ((t_n - latency_s) * rate_hz).floor();
+                if k < 0.0 {
+                    continue;
+                }
+                let at_s = k / rate_hz;
+                let back = science_time_s(s_n, t_n, wire_time_ns(s_n, t_n, at_s));
+                worst = worst.max((back - at_s).abs());
+            }
+        }
+        assert!(worst <= 1e-9, "worst round trip {worst} s");
+        // Real time: the same lag from a large monotonic stamp.
+        let s_n = 987_654_321_000_123u64;
+        let c = wire_time_ns(s_n, 3.0007, 2.9504);
+        assert_eq!(s_n - c, 50_300_000);
+        assert!((science_time_s(s_n, 3.0007, c) - 2.9504).abs() <= 1e-9);
+        // Signed: a capture stamped after the tick lies ahead of it.
+        assert!((science_time_s(3_000_700_000, 3.0007, 3_000_700_500) - 3.0007005).abs() < 1e-12);
+    }
+
+    #[test]
+    fn wire_times_saturate_instead_of_wrapping() {
+        assert_eq!(
+            wire_time_ns(1_000, 0.0, -1.0),
+            0,
+            "before the clock's origin"
+        );
+        assert_eq!(wire_time_ns(1_000, 1e-6, f64::NAN), 1_000);
+        assert_eq!(
+            wire_time_ns(u64::MAX, 0.0, 1.0),
+            u64::MAX,
+            "a capture ahead"
+        );
+    }
+}

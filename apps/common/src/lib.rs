@@ -27,7 +27,10 @@ mod tracking;
 
 pub use config::{check_range, check_range_closed, load_toml, parse_toml, read_toml};
 pub use control_loop::{ControlLoop, DesiredForce, HeartFeed, TickInputs, TickOutput};
-pub use follow::{Beat, Followed, StepFollower, Stepped, Tick, TickFollower, follow, open_session};
+pub use follow::{
+    Beat, Followed, StepFollower, Stepped, Tick, TickFollower, follow, open_session,
+    science_time_s, wire_time_ns,
+};
 pub use report::{ChannelCounts, ProcessReport};
 pub use tracking::TrackingArgs;
 

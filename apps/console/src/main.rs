@@ -108,7 +108,7 @@ fn run(cli: &Cli) -> Result<()> {
                     js.stamp.capture_ns,
                     f.tip_setpoint_m,
                     f.desired_force_n,
-                    f.mode,
+                    script::to_wire(f.mode),
                     f.deadman,
                     f.clutch,
                 );

@@ -1,34 +1,12 @@
 //! What the surgeon asks for, tick by tick. The timeline model (its TOML
 //! format, parser and the scenario's contact task) lives in
 //! `beatforce_sim::console`, shared with the simulator's console-driven
-//! run; this module re-exports it and adapts its frames to the wire's
-//! `beatforce_ipc::ModeRequest`. Keyboard and gamepad inputs will implement
-//! the same trait.
+//! run (its `ConsoleInput` trait is the one every input implements:
+//! script now, keyboard and gamepad next); this module re-exports it and
+//! maps its mode requests to the wire's `beatforce_ipc::ModeRequest`.
 
 use beatforce_ipc::ModeRequest;
-pub use beatforce_sim::console::{ScenarioScript, Timeline};
-
-/// One console frame with the wire's mode request.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ConsoleFrame {
-    /// Desired contact force, base frame, N.
-    pub desired_force_n: [f64; 3],
-    /// The mode request.
-    pub mode: ModeRequest,
-    /// Deadman switch held.
-    pub deadman: bool,
-    /// Clutch engaged.
-    pub clutch: bool,
-    /// Tip position setpoint, base frame, m.
-    pub tip_setpoint_m: [f64; 3],
-}
-
-/// A source of console frames (script, keyboard, gamepad, …).
-pub trait ConsoleInput {
-    /// The frame at science time `t_s` (called once per tick, `t_s`
-    /// non-decreasing). Must not allocate.
-    fn command(&mut self, t_s: f64) -> ConsoleFrame;
-}
+pub use beatforce_sim::console::{ConsoleInput, ScenarioScript, Timeline};
 
 /// The libs' mode request on the wire.
 pub fn to_wire(mode: beatforce_sim::console::ModeRequest) -> ModeRequest {
@@ -39,19 +17,6 @@ pub fn to_wire(mode: beatforce_sim::console::ModeRequest) -> ModeRequest {
         M::Position => ModeRequest::Position,
         M::Force => ModeRequest::Force,
         M::Reset => ModeRequest::Reset,
-    }
-}
-
-impl<T: beatforce_sim::console::ConsoleInput> ConsoleInput for T {
-    fn command(&mut self, t_s: f64) -> ConsoleFrame {
-        let f = beatforce_sim::console::ConsoleInput::command(self, t_s);
-        ConsoleFrame {
-            desired_force_n: f.desired_force_n,
-            mode: to_wire(f.mode),
-            deadman: f.deadman,
-            clutch: f.clutch,
-            tip_setpoint_m: f.tip_setpoint_m,
-        }
     }
 }
 

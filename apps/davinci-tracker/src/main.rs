@@ -68,18 +68,6 @@ struct Cli {
     config: Option<PathBuf>,
 }
 
-/// The wire capture time of a sample captured at science time
-/// `capture_time_s`, released on the tick of science time `t_n` stamped
-/// `s_n`: `s_n − round((t_n − capture_time_s)·1e9)`, saturated to the `u64`
-/// range (only a capture before the clock's origin could leave it; a NaN
-/// lag counts as 0).
-fn capture_ns(s_n: u64, t_n: f64, capture_time_s: f64) -> u64 {
-    let lag_ns = ((t_n - capture_time_s) * 1e9).round();
-    // `as` from f64 saturates (and maps NaN to 0): no overflow possible.
-    let ns = i128::from(s_n) - lag_ns as i128;
-    ns.clamp(0, i128::from(u64::MAX)) as u64
-}
-
 /// What the loop counted.
 #[derive(Debug, Default)]
 struct Counts {
@@ -139,7 +127,7 @@ fn run(cli: &Cli) -> Result<()> {
             let s_n = js.stamp.capture_ns;
             while let Some(s) = tracker.poll(t_n) {
                 let sample = TrackingSample::new(
-                    capture_ns(s_n, t_n, s.capture_time_s),
+                    beatforce_app::wire_time_ns(s_n, t_n, s.capture_time_s),
                     s.position_m.into(),
                     true,
                 );
@@ -195,45 +183,6 @@ fn main() -> ExitCode {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// The estimator's inverse (apps/heart-estimator): science time of a
-    /// wire capture time.
-    fn back_s(s_n: u64, t_n: f64, capture_ns: u64) -> f64 {
-        t_n - (i128::from(s_n) - i128::from(capture_ns)) as f64 * 1e-9
-    }
-
-    #[test]
-    fn capture_times_round_trip_within_a_nanosecond() {
-        let h = 0.0007;
-        let period_ns = 700_000u64;
-        let mut worst = 0.0f64;
-        // Frames at 25 Hz delivered 50 ms late, on every tick for 100 s,
-        // and far out (a day of simulated time).
-        for n in (0..143_000usize).chain([123_456_789]) {
-            let t_n = n as f64 * h;
-            let s_n = n as u64 * period_ns;
-            let k = ((t_n - 0.05) * 25.0).floor();
-            if k < 0.0 {
-                continue;
-            }
-            let capture_time_s = k / 25.0;
-            let c = capture_ns(s_n, t_n, capture_time_s);
-            worst = worst.max((back_s(s_n, t_n, c) - capture_time_s).abs());
-        }
-        assert!(worst <= 1e-9, "worst round trip {worst} s");
-        // Real time: the same lag from a monotonic stamp.
-        let s_n = 987_654_321_000_123u64;
-        let c = capture_ns(s_n, 3.0007, 2.9504);
-        assert_eq!(s_n - c, 50_300_000);
-        assert!((back_s(s_n, 3.0007, c) - 2.9504).abs() <= 1e-9);
-    }
-
-    #[test]
-    fn capture_times_saturate_instead_of_wrapping() {
-        assert_eq!(capture_ns(1_000, 0.0, -1.0), 0, "before the clock's origin");
-        assert_eq!(capture_ns(1_000, 1e-6, f64::NAN), 1_000);
-        assert_eq!(capture_ns(u64::MAX, 0.0, 1.0), u64::MAX, "a capture ahead");
-    }
 
     #[test]
     fn the_flags_parse() {

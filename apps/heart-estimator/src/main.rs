@@ -91,9 +91,8 @@ const UNKNOWN_STD_M: f64 = 1.0;
 /// capture_ns)·1e-9` (signed: a capture stamped after `s_n` is ahead of
 /// `t_n`), arrived at `t_n`.
 fn estimator_sample(s_n: u64, t_n: f64, m: &TrackingSample) -> beatforce_estimate::TrackingSample {
-    let lag_s = (i128::from(s_n) - i128::from(m.stamp.capture_ns)) as f64 * 1e-9;
     beatforce_estimate::TrackingSample {
-        capture_time_s: t_n - lag_s,
+        capture_time_s: beatforce_app::science_time_s(s_n, t_n, m.stamp.capture_ns),
         arrival_time_s: t_n,
         position_m: Vector3::from(m.position_m),
     }
@@ -286,32 +285,6 @@ fn main() -> ExitCode {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// The tracker's direction (apps/davinci-tracker).
-    fn wire_capture_ns(s_n: u64, t_n: f64, capture_time_s: f64) -> u64 {
-        let lag_ns = ((t_n - capture_time_s) * 1e9).round();
-        (i128::from(s_n) - lag_ns as i128).clamp(0, i128::from(u64::MAX)) as u64
-    }
-
-    #[test]
-    fn capture_times_round_trip_within_a_nanosecond() {
-        let mut worst = 0.0f64;
-        for n in (0..143_000usize).step_by(7).chain([123_456_789]) {
-            let t_n = n as f64 * 0.0007;
-            let s_n = n as u64 * 700_000;
-            for latency_s in [0.0, 0.05, 0.2] {
-                let k = ((t_n - latency_s) * 30.0).floor();
-                if k < 0.0 {
-                    continue;
-                }
-                let c = k / 30.0;
-                let m = TrackingSample::new(wire_capture_ns(s_n, t_n, c), [0.0; 3], true);
-                let s = estimator_sample(s_n, t_n, &m);
-                worst = worst.max((s.capture_time_s - c).abs());
-            }
-        }
-        assert!(worst <= 1e-9, "worst round trip {worst} s");
-    }
 
     #[test]
     fn samples_convert_to_the_estimators() {
