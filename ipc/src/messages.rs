@@ -211,6 +211,16 @@ wire_enum! {
         GuardHold = 4,
         /// A fault stops control; see the fault bits.
         Fault = 5,
+        /// Console mode machine: moving onto the surface along its normal.
+        Approach = 6,
+        /// Console mode machine: constant force along the normal, the
+        /// surgeon's setpoints tangentially.
+        Contact = 7,
+        /// Console mode machine: leaving the surface along its normal.
+        Retract = 8,
+        /// Console mode machine: stopped (deadman released, stale input),
+        /// holding position.
+        Hold = 9,
     }
 }
 
@@ -838,7 +848,7 @@ mod tests {
         }
         assert_eq!(ProcessKind::from_wire(0), None);
         assert_eq!(ProcessState::try_from(200), Err(200));
-        assert_eq!(ControllerMode::from_wire(6), None);
+        assert_eq!(ControllerMode::from_wire(10), None);
         assert_eq!(flag_from_wire(2), None);
         assert_eq!(flag_from_wire(1), Some(true));
     }

@@ -15,6 +15,21 @@
 //!
 //! Afterwards the session prefix's iceoryx2 files are removed (iceoryx2
 //! keeps one segment per prefix by design) and checked to be gone.
+//!
+//! `--console keyboard` runs the interactive console (`console --input
+//! keyboard`) in this terminal: the console child inherits stdin, stdout
+//! and stderr and stays in the supervisor's (foreground) process group, so
+//! it may read the terminal and set raw mode (a child in a background
+//! group would be stopped by SIGTTIN/SIGTTOU; in raw mode Ctrl-C is a key
+//! the console takes as quit). While it runs, nothing else writes to the
+//! terminal: the supervisor's own stderr and every other child's stderr go
+//! to `<tmp>/beatforce-<prefix>/session.log` (the original stderr is
+//! restored afterwards, and the path is printed if anything failed). Every
+//! child but the console still reports on a stdout pipe; the console
+//! writes its ProcessReport line to `--report <tmp>/beatforce-<prefix>/console-report.json`,
+//! which the supervisor reads when the console exits. The surgeon's `q`
+//! ends the console and with it the session (stopped like Ctrl-C).
+//! `--console script` (the default) is unchanged.
 
 use anyhow::{Context, Result, bail};
 use beatforce_app::{ProcessReport, check_range, parse_toml, read_toml};
@@ -56,6 +71,10 @@ pub struct Args {
     /// Print exactly one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
+    /// The console: `script` (the session file's `console_script`,
+    /// unattended) or `keyboard` (interactive, in this terminal).
+    #[arg(long, default_value = "script", value_name = "script|keyboard")]
+    pub console: String,
 }
 
 /// `config/session.toml`.
@@ -137,6 +156,9 @@ struct Proc {
     pid: u32,
     status: Option<ExitStatus>,
     report: Option<ProcessReport>,
+    /// Where its ProcessReport is written instead of stdout (the keyboard
+    /// console).
+    report_file: Option<PathBuf>,
     /// Set when the supervisor had to SIGKILL it.
     killed: bool,
 }
@@ -159,6 +181,9 @@ impl Proc {
                 let mut out = String::new();
                 if let Some(mut stdout) = child.stdout.take() {
                     let _ = stdout.read_to_string(&mut out);
+                }
+                if let Some(path) = &self.report_file {
+                    out = std::fs::read_to_string(path).unwrap_or_default();
                 }
                 self.report = out
                     .lines()
@@ -241,6 +266,24 @@ pub fn run(args: Args) -> Result<()> {
     if !beatforce_ipc::session_files(&prefix, None).is_empty() {
         bail!("--prefix {prefix}: a session with this prefix exists (or left files behind)");
     }
+    let keyboard = match args.console.as_str() {
+        "script" => None,
+        "keyboard" => {
+            if !std::io::IsTerminal::is_terminal(&std::io::stdout()) {
+                bail!("--console keyboard: stdout is not a terminal");
+            }
+            let dir = std::env::temp_dir().join(format!("beatforce-{prefix}"));
+            std::fs::create_dir_all(&dir)
+                .with_context(|| format!("cannot create {}", dir.display()))?;
+            let report = dir.join("console-report.json");
+            let _ = std::fs::remove_file(&report);
+            Some(KeyboardConsole {
+                log: dir.join("session.log"),
+                report,
+            })
+        }
+        other => bail!("--console {other}: allowed script, keyboard"),
+    };
     beatforce_app::init_logging();
     let stop = beatforce_app::stop_on_signal()?;
 
@@ -328,7 +371,17 @@ pub fn run(args: Args) -> Result<()> {
         (
             "console",
             ProcessKind::Console,
-            with(&["--script", &cfg.console_script]),
+            match &keyboard {
+                None => with(&["--script", &cfg.console_script]),
+                Some(k) => with(&[
+                    "--input",
+                    "keyboard",
+                    "--recording",
+                    &out_s,
+                    "--report",
+                    &k.report.display().to_string(),
+                ]),
+            },
         ),
         ("d2m2-driver", ProcessKind::D2m2Driver, with(&[])),
     ];
@@ -339,9 +392,30 @@ pub fn run(args: Args) -> Result<()> {
 
     let started = Instant::now();
     let mut procs: Vec<Proc> = Vec::new();
-    let outcome = supervise(&args, &cfg, &prefix, &plan, &binaries, &stop, &mut procs);
+    let quiet = match &keyboard {
+        Some(k) => Some(QuietStderr::to(&k.log)?),
+        None => None,
+    };
+    let outcome = supervise(
+        &args,
+        &cfg,
+        &prefix,
+        &plan,
+        &binaries,
+        &stop,
+        &mut procs,
+        keyboard.as_ref().zip(quiet.as_ref()),
+    );
     // Whatever happened: stop every process still running, in order.
-    shutdown(&mut procs, &cfg)?;
+    let down = shutdown(&mut procs, &cfg);
+    drop(quiet); // the terminal's stderr again
+    if let Some(k) = &keyboard {
+        let _ = std::fs::remove_file(&k.report);
+        if outcome.is_err() || down.is_err() || procs.iter().any(Proc::failed) {
+            eprintln!("session log: {}", k.log.display());
+        }
+    }
+    down?;
     let wall_s = started.elapsed().as_secs_f64();
     let failures = beatforce_ipc::remove_session_files(&prefix, None);
     let leftovers = beatforce_ipc::session_files(&prefix, None);
@@ -381,7 +455,51 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
+/// `--console keyboard`: where the logs and the console's report go.
+struct KeyboardConsole {
+    log: PathBuf,
+    report: PathBuf,
+}
+
+/// While alive, this process's stderr (fd 2) is a log file; dropping it
+/// restores the original stderr, which it keeps for the console.
+struct QuietStderr {
+    original: std::os::fd::OwnedFd,
+    log: std::fs::File,
+}
+
+impl QuietStderr {
+    fn to(path: &Path) -> Result<Self> {
+        use std::os::fd::{AsRawFd, FromRawFd};
+        let log = std::fs::File::create(path)
+            .with_context(|| format!("cannot create {}", path.display()))?;
+        // SAFETY: dup(2) of our own stderr; the new descriptor is owned here.
+        let fd = unsafe { libc::dup(2) };
+        if fd < 0 {
+            bail!("dup(stderr): {}", std::io::Error::last_os_error());
+        }
+        // SAFETY: `fd` is a fresh descriptor nobody else owns.
+        let original = unsafe { std::os::fd::OwnedFd::from_raw_fd(fd) };
+        // SAFETY: dup2(2) onto fd 2 with a descriptor we own.
+        if unsafe { libc::dup2(log.as_raw_fd(), 2) } < 0 {
+            bail!("dup2(log, stderr): {}", std::io::Error::last_os_error());
+        }
+        Ok(Self { original, log })
+    }
+}
+
+impl Drop for QuietStderr {
+    fn drop(&mut self) {
+        use std::os::fd::AsRawFd;
+        // SAFETY: dup2(2) of a descriptor we own back onto fd 2.
+        unsafe {
+            libc::dup2(self.original.as_raw_fd(), 2);
+        }
+    }
+}
+
 /// Starts the processes in order and waits for the session to end.
+#[allow(clippy::too_many_arguments)]
 fn supervise(
     args: &Args,
     cfg: &SessionFile,
@@ -390,6 +508,7 @@ fn supervise(
     binaries: &[PathBuf],
     stop: &AtomicBool,
     procs: &mut Vec<Proc>,
+    keyboard: Option<(&KeyboardConsole, &QuietStderr)>,
 ) -> Result<()> {
     let session = beatforce_app::open_session(prefix, "supervisor", args.lockstep)?;
     let startup = Duration::from_secs_f64(cfg.supervisor.startup_timeout_s);
@@ -402,14 +521,31 @@ fn supervise(
             SubscriberOptions::new().buffer_size(16),
         )?;
         let mut cmd = Command::new(bin);
-        cmd.args(flags)
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit());
+        cmd.args(flags);
+        let interactive = *kind == ProcessKind::Console && keyboard.is_some();
+        match keyboard {
+            Some((_, quiet)) if interactive => {
+                // The terminal, and the foreground process group.
+                cmd.stdin(Stdio::inherit())
+                    .stdout(Stdio::inherit())
+                    .stderr(Stdio::from(quiet.original.try_clone()?));
+            }
+            Some((_, quiet)) => {
+                cmd.stdin(Stdio::null())
+                    .stdout(Stdio::piped())
+                    .stderr(Stdio::from(quiet.log.try_clone()?));
+                std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+            }
+            None => {
+                cmd.stdin(Stdio::null())
+                    .stdout(Stdio::piped())
+                    .stderr(Stdio::inherit());
+                std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+            }
+        }
         if std::env::var_os("RUST_LOG").is_none() {
             cmd.env("RUST_LOG", "warn");
         }
-        std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
         let child = cmd
             .spawn()
             .with_context(|| format!("cannot start {}", bin.display()))?;
@@ -433,6 +569,9 @@ fn supervise(
             pid,
             status: None,
             report: None,
+            report_file: keyboard
+                .filter(|_| interactive)
+                .map(|(k, _)| k.report.clone()),
             killed: false,
         });
         let p = procs.last_mut().expect("just pushed");
@@ -451,6 +590,11 @@ fn supervise(
         for p in procs.iter_mut() {
             if p.poll()? && p.kind != ProcessKind::D2m2Driver && p.failed() {
                 bail!("{} (pid {}) failed: {:?}", p.name, p.pid, p.status);
+            }
+            if keyboard.is_some() && p.kind == ProcessKind::Console && p.poll()? {
+                // The surgeon quit: the session ends.
+                tracing::info!("the keyboard console quit: stopping the session");
+                return Ok(());
             }
         }
         let driver = procs

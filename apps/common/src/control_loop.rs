@@ -51,17 +51,47 @@
 //! (a singularity; mode `Fault`, the safe hold is commanded). A saturated
 //! torque has no fault bit: it is counted ([`ControlLoop::saturated_ticks`]).
 //! Otherwise the mode is `Force`.
+//!
+//! # The console path (a scenario with a `[console]` table)
+//!
+//! Then the loop runs the simulator's blended position / contact-force
+//! controller (`beatforce_sim::build_hybrid_controller`: the mode machine and
+//! `HybridController` of `beatforce_control`) instead of the force
+//! controller, fed each tick by `beatforce_sim::console_hybrid_input` — the
+//! same glue the simulator's console-driven run calls — from a console frame:
+//!
+//! * `Console`: the console command (mode request mapped from the wire's
+//!   `ModeRequest`, deadman, clutch, tip setpoint, desired force). Without a
+//!   fresh command the last frame is used with `console_stale` set (the
+//!   machine holds) and [`fault::CONSOLE`];
+//! * `Scenario`: the scenario's own console script
+//!   (`beatforce_sim::console_timeline`) at `t_n`, as `beatforce simulate`.
+//!
+//! A missing heart truth (feed `Truth`) sets `input_stale` (the machine
+//! holds). The published state: mode `Position` (machine Free), `Approach`,
+//! `Contact`, `Retract`, `Hold`, `Fault`; `GuardRetract` / `GuardHold` while
+//! the guard is tripped; `Fault` with [`fault::JOINT_STATE`] on a model
+//! failure. Its desired force is the machine's rate-limited force command on
+//! the normal axis (zero on the others); [`fault::DEADMAN`] while the
+//! frame's deadman is released. With `Truth` and the scenario's script, or
+//! in lockstep with the console process replaying the same script, this is
+//! `Simulation::run` of the console scenario, tick for tick.
 
 use anyhow::{Context, Result, bail};
 use beatforce_control::{
     ControllerInput, ControllerState as LawState, FeedForwardGate, ForceController, HeartInput,
+    HybridController, HybridState, Mode,
 };
 use beatforce_d2m2::{D2m2, Vector3, Vector5};
 use beatforce_ipc::{
     Channel, ConsoleCommand, ControllerMode, ControllerState, HeartEstimate, HeartTruth,
     JointState, JointTorqueCommand, TipWrench, fault,
 };
-use beatforce_sim::{Scenario, build_controller, contact_origin_m, tick_time_s};
+use beatforce_sim::console::{ConsoleFrame, ConsoleInput, Timeline};
+use beatforce_sim::{
+    Scenario, build_controller, build_hybrid_controller, console_hybrid_input, console_timeline,
+    contact_origin_m, tick_time_s,
+};
 
 /// Where the controller's heart motion comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -107,12 +137,63 @@ pub struct TickOutput {
     pub state: ControllerState,
 }
 
+/// The console path: the hybrid controller, its state, and where its
+/// console frames come from.
+struct Hybrid {
+    controller: HybridController,
+    state: HybridState,
+    /// `DesiredForce::Scenario`: the scenario's script, read in process.
+    timeline: Option<Timeline>,
+    /// The last console frame received (used, stale, while none is fresh).
+    last_frame: ConsoleFrame,
+}
+
+/// The wire's mode request as the mode machine's.
+pub fn mode_request(m: beatforce_ipc::ModeRequest) -> beatforce_control::ModeRequest {
+    use beatforce_control::ModeRequest as M;
+    use beatforce_ipc::ModeRequest as W;
+    match m {
+        W::NoChange => M::NoChange,
+        W::Idle => M::Idle,
+        W::Position => M::Position,
+        W::Force => M::Force,
+        W::Reset => M::Reset,
+    }
+}
+
+/// A console command as the console frame it was made from.
+pub fn console_frame(c: &ConsoleCommand) -> ConsoleFrame {
+    ConsoleFrame {
+        desired_force_n: c.desired_force_n,
+        // Validated on receive; an unknown byte cannot reach here.
+        mode: c
+            .mode_request()
+            .map_or(beatforce_control::ModeRequest::NoChange, mode_request),
+        deadman: c.deadman == 1,
+        clutch: c.clutch == 1,
+        tip_setpoint_m: c.tip_setpoint_m,
+    }
+}
+
+/// The mode machine's mode on the wire (the guard and model faults aside).
+pub fn wire_mode(m: Mode) -> ControllerMode {
+    match m {
+        Mode::Free => ControllerMode::Position,
+        Mode::Approach => ControllerMode::Approach,
+        Mode::Contact => ControllerMode::Contact,
+        Mode::Retract => ControllerMode::Retract,
+        Mode::Hold => ControllerMode::Hold,
+        Mode::Fault => ControllerMode::Fault,
+    }
+}
+
 /// The force-control loop of a scenario, one tick per [`ControlLoop::step`].
 pub struct ControlLoop {
     scenario: Scenario,
     robot: D2m2,
     controller: ForceController,
     law_state: LawState,
+    hybrid: Option<Hybrid>,
     gate: FeedForwardGate,
     last_raw: HeartInput,
     origin_m: Vector3<f64>,
@@ -175,11 +256,38 @@ impl ControlLoop {
         let controller =
             build_controller(scenario, robot).context("cannot build the controller")?;
         let law_state = controller.initial_state();
+        let hybrid = match &scenario.console {
+            None => None,
+            Some(_) => {
+                let controller = build_hybrid_controller(scenario, robot)
+                    .context("cannot build the console controller")?;
+                let timeline = match desired {
+                    DesiredForce::Scenario => {
+                        console_timeline(scenario, robot).context("the scenario's console")?
+                    }
+                    DesiredForce::Console => None,
+                };
+                Some(Hybrid {
+                    state: controller.initial_state(),
+                    controller,
+                    timeline,
+                    // The timeline's frame before its first event.
+                    last_frame: ConsoleFrame {
+                        desired_force_n: [0.0; 3],
+                        mode: beatforce_control::ModeRequest::Idle,
+                        deadman: false,
+                        clutch: false,
+                        tip_setpoint_m: contact_origin_m(robot).into(),
+                    },
+                })
+            }
+        };
         Ok(Self {
             scenario: scenario.clone(),
             robot: robot.clone(),
             controller,
             law_state,
+            hybrid,
             gate: FeedForwardGate::default(),
             last_raw: HeartInput::default(),
             origin_m: contact_origin_m(robot),
@@ -194,6 +302,16 @@ impl ControlLoop {
             guard_tripped_at_step: None,
             estimate_usable_at_step: None,
         })
+    }
+
+    /// Whether the console path runs (the scenario has a `[console]`).
+    pub fn is_hybrid(&self) -> bool {
+        self.hybrid.is_some()
+    }
+
+    /// The mode machine's mode after the last tick (console path only).
+    pub fn machine_mode(&self) -> Option<Mode> {
+        self.hybrid.as_ref().map(|h| h.state.modes.mode)
     }
 
     /// The heart feed.
@@ -243,6 +361,7 @@ impl ControlLoop {
         let now_ns = js.stamp.capture_ns;
         let h = self.scenario.control_period_s;
         let mut faults = 0u32;
+        let mut heart_stale = false;
 
         let estimate = inputs
             .estimate
@@ -261,6 +380,7 @@ impl ControlLoop {
                 },
                 None => {
                     faults |= fault::HEART_ESTIMATE;
+                    heart_stale = true;
                     HeartInput::default()
                 }
             },
@@ -282,6 +402,10 @@ impl ControlLoop {
                 self.gate.step(usable, &self.last_raw, h, self.blend_s)
             }
         };
+
+        if self.hybrid.is_some() {
+            return self.step_hybrid(inputs, heart, heart_stale, estimate, console, faults);
+        }
 
         let desired_n = match self.desired {
             DesiredForce::Scenario => self
@@ -332,6 +456,81 @@ impl ControlLoop {
         }
         self.ticks += 1;
 
+        let command = JointTorqueCommand::new(now_ns, js.step, tau.into()).with_inputs(
+            estimate.map_or(0, |e| e.stamp.seq),
+            console.map_or(0, |c| c.stamp.seq),
+        );
+        let state = ControllerState::new(now_ns, mode, desired_n, inputs.cf.force_n, faults);
+        TickOutput { command, state }
+    }
+
+    /// The console path's tick (see the module's documentation).
+    fn step_hybrid(
+        &mut self,
+        inputs: &TickInputs<'_>,
+        heart: HeartInput,
+        heart_stale: bool,
+        estimate: Option<&HeartEstimate>,
+        console: Option<&ConsoleCommand>,
+        mut faults: u32,
+    ) -> TickOutput {
+        let js = inputs.js;
+        let now_ns = js.stamp.capture_ns;
+        let Some(hy) = self.hybrid.as_mut() else {
+            unreachable!("step_hybrid without the console path")
+        };
+        let mut console_stale = false;
+        let frame = match hy.timeline.as_mut() {
+            Some(timeline) => timeline.command(tick_time_s(&self.scenario, js.step as usize)),
+            None => {
+                match console {
+                    Some(c) => hy.last_frame = console_frame(c),
+                    None => {
+                        faults |= fault::CONSOLE;
+                        console_stale = true;
+                    }
+                }
+                hy.last_frame
+            }
+        };
+        if !frame.deadman {
+            faults |= fault::DEADMAN;
+        }
+        let mut input = console_hybrid_input(
+            &hy.controller,
+            &frame,
+            Vector5::from(js.q_rad),
+            Vector5::from(js.qd_rad_s),
+            Vector3::from(inputs.cf.force_n),
+            heart,
+        );
+        input.console_stale = console_stale;
+        input.input_stale = heart_stale;
+        let out = hy.controller.step(&mut hy.state, &input);
+        let tau = self.robot.clamp_torque(&out.tau_nm);
+        if tau != out.tau_nm {
+            self.saturated_ticks += 1;
+        }
+        let mode = if out.model_fault {
+            self.model_faults += 1;
+            faults |= fault::JOINT_STATE;
+            ControllerMode::Fault
+        } else if out.guard_tripped {
+            faults |= fault::FORCE_GUARD;
+            if hy.state.guard.hold_at_m.iter().all(Option::is_some) {
+                ControllerMode::GuardHold
+            } else {
+                ControllerMode::GuardRetract
+            }
+        } else {
+            wire_mode(out.modes.mode)
+        };
+        if out.guard_tripped && self.guard_tripped_at_step.is_none() {
+            self.guard_tripped_at_step = Some(js.step);
+        }
+        self.ticks += 1;
+        let mut desired_n = [0.0; 3];
+        desired_n[hy.controller.machine().config().normal_axis] = out.modes.force_command_n;
         let command = JointTorqueCommand::new(now_ns, js.step, tau.into()).with_inputs(
             estimate.map_or(0, |e| e.stamp.seq),
             console.map_or(0, |c| c.stamp.seq),
@@ -490,6 +689,112 @@ mod tests {
             want.estimate_usable_at_s
         );
         assert_eq!(world.metrics(), want.axes);
+    }
+
+    /// The machine's request on the wire (what the console process sends).
+    fn to_wire(m: beatforce_control::ModeRequest) -> ModeRequest {
+        use beatforce_control::ModeRequest as M;
+        match m {
+            M::NoChange => ModeRequest::NoChange,
+            M::Idle => ModeRequest::Idle,
+            M::Position => ModeRequest::Position,
+            M::Force => ModeRequest::Force,
+            M::Reset => ModeRequest::Reset,
+        }
+    }
+
+    #[test]
+    fn wire_mode_requests_round_trip() {
+        for m in ModeRequest::ALL {
+            assert_eq!(to_wire(mode_request(*m)), *m);
+        }
+    }
+
+    /// The console scenario through `ControlLoop` (the console commands as
+    /// the console process publishes them from the scenario's script, or
+    /// the script read in process) equals `Simulation::run`, bit for bit.
+    fn console_run_matches_simulate(desired: DesiredForce, duration_s: f64) {
+        let mut sc = scenario("console-contact", duration_s);
+        // The shipped recording, from the workspace root.
+        sc.heart.source = format!("{}/../../{}", env!("CARGO_MANIFEST_DIR"), sc.heart.source);
+        let robot = robot();
+        let source = HeartSource::load(&sc.heart.source, sc.seed).unwrap();
+        let sim = Simulation::new(&sc, &robot).unwrap();
+        let want = sim.run(source.truth(), &RunOptions { trace_every: 0 });
+        let mut script = beatforce_sim::console_timeline(&sc, &robot)
+            .unwrap()
+            .unwrap();
+        let mut world = sim.world(source.truth());
+        let mut cl = ControlLoop::new(&sc, &robot, HeartFeed::Truth, desired, 0.25).unwrap();
+        assert!(cl.is_hybrid());
+        let mut modes = Vec::new();
+        for n in 0..world.steps() {
+            let (js, cf, truth) = sense(&mut world, &sc);
+            let f = script.command(tick_time_s(&sc, n));
+            let mut cmd = ConsoleCommand::new(
+                js.stamp.capture_ns,
+                f.tip_setpoint_m,
+                f.desired_force_n,
+                to_wire(f.mode),
+                f.deadman,
+                f.clutch,
+            );
+            cmd.stamp.seq = n as u64 + 1;
+            let out = cl.step(&TickInputs {
+                js: &js,
+                cf: &cf,
+                truth: Some(&truth),
+                estimate: None,
+                console: (desired == DesiredForce::Console).then_some(&cmd),
+            });
+            let mode = out.state.mode().unwrap();
+            if modes.last() != Some(&mode) {
+                modes.push(mode);
+            }
+            assert_eq!(out.state.fault_bits, 0, "tick {n}");
+            world.apply(&Vector5::from(out.command.tau_nm)).unwrap();
+        }
+        assert_eq!(cl.ticks() as usize, want.steps);
+        assert_eq!(world.metrics(), want.axes);
+        assert_eq!(cl.guard_tripped_at_step(), None);
+        // The machine's path, reported on the wire, is the simulator's.
+        let sim_modes: Vec<_> = want
+            .contact
+            .unwrap()
+            .transitions
+            .iter()
+            .map(|(_, m)| wire_mode(*m))
+            .collect();
+        assert_eq!(modes, sim_modes);
+    }
+
+    #[test]
+    fn the_console_scenario_reproduces_simulate_exactly() {
+        // Through approach, contact, the tangential move, 4 N and retract.
+        console_run_matches_simulate(DesiredForce::Console, 24.0);
+        console_run_matches_simulate(DesiredForce::Scenario, 6.0);
+    }
+
+    #[test]
+    fn the_console_path_holds_without_a_console() {
+        let sc = scenario("console-contact", 1.0);
+        let robot = robot();
+        let mut cl =
+            ControlLoop::new(&sc, &robot, HeartFeed::None, DesiredForce::Console, 0.25).unwrap();
+        let q = robot.home_rad();
+        let js = JointState::new(0, 0, q.into(), [0.0; 5]);
+        let cf = TipWrench::new(0, 0, [0.0; 3]);
+        let out = cl.step(&TickInputs {
+            js: &js,
+            cf: &cf,
+            truth: None,
+            estimate: None,
+            console: None,
+        });
+        assert_eq!(out.state.mode(), Some(ControllerMode::Hold));
+        assert_eq!(out.state.fault_bits, fault::CONSOLE | fault::DEADMAN);
+        assert_eq!(out.command.console_seq, 0);
+        assert_eq!(cl.machine_mode(), Some(Mode::Hold));
     }
 
     #[test]

@@ -8,6 +8,16 @@
 //! seq, console seq)`, τ clamped to the torque limits) then
 //! `controller/operating_state` (`ControllerState`, stamped `s_n`).
 //!
+//! A scenario with a `[console]` table (`console-contact`) runs, inside
+//! `ControlLoop`, the simulator's mode machine and blended position /
+//! contact-force controller (`beatforce_sim::build_hybrid_controller`) on
+//! the console commands, as `beatforce simulate` does in process; the
+//! published state then carries the machine's mode (`position` for Free,
+//! `approach`, `contact`, `retract`, `hold`, `fault`, or the guard's).
+//! `--heart-input truth --lockstep` with the console replaying the
+//! scenario's script reproduces `beatforce simulate --scenario
+//! console-contact` (tests/console_contact.rs).
+//!
 //! # Inputs
 //!
 //! * `--heart-input estimate` (default): `heart/estimate` from the

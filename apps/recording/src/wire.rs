@@ -194,7 +194,7 @@ recorded!(ControllerState, controller_state, "Force controller state (controller
     desired_force_n: [f64; 3] => "desired contact force, N",
     measured_force_n: [f64; 3] => "measured contact force, N",
     fault_bits: u32 => "fault bits",
-    mode: u8 => "ControllerMode: 0 idle, 1 position, 2 force, 3 guard retract, 4 guard hold, 5 fault",
+    mode: u8 => "ControllerMode: 0 idle, 1 position, 2 force, 3 guard retract, 4 guard hold, 5 fault, 6 approach, 7 contact, 8 retract, 9 hold",
 }, fixed { _pad: [0; 3] });
 
 recorded!(Heartbeat, heartbeat, "Process heartbeat (<process>/heartbeat)", {

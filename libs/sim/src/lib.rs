@@ -53,7 +53,7 @@ pub use heart_profile::HeartProfile;
 pub use plant::{Contact, Plant, PlantState};
 pub use run::{
     AxisMetrics, ContactMetrics, EstimatedHeart, RunOptions, RunResult, Sensed, SimError,
-    Simulation, TracePoint, World, build_controller, build_hybrid_controller, contact_origin_m,
-    estimate_input, tick_ns, tick_time_s, tracking_emulation,
+    Simulation, TracePoint, World, build_controller, build_hybrid_controller, console_hybrid_input,
+    console_timeline, contact_origin_m, estimate_input, tick_ns, tick_time_s, tracking_emulation,
 };
 pub use scenario::{Console, Scenario, ScenarioError};

@@ -8,7 +8,7 @@
 //! computation delay (the lockstep multi-process session reproduces exactly
 //! this order).
 
-use crate::console::{ConsoleInput, Timeline};
+use crate::console::{ConsoleFrame, ConsoleInput, Timeline};
 use crate::heart_profile::HeartProfile;
 use crate::plant::{Contact, Plant, PlantState};
 use crate::scenario::{Scenario, axis_index};
@@ -223,6 +223,58 @@ pub fn build_hybrid_controller(
     Ok(HybridController::new(force.robot().clone(), config)?)
 }
 
+/// The console script of a console scenario (its `[console] script`, or the
+/// scenario's inline `console_script`), with offsets relative to the
+/// contact origin of `robot` ([`contact_origin_m`]); `None` without a
+/// `[console]` table. The simulator and the force-controller process (when
+/// it reads the scenario's script itself) both load theirs with this
+/// function.
+pub fn console_timeline(scenario: &Scenario, robot: &D2m2) -> Result<Option<Timeline>, SimError> {
+    let Some(c) = &scenario.console else {
+        return Ok(None);
+    };
+    let text = match &scenario.console_script {
+        Some(t) => t.clone(),
+        None => Timeline::load_text(&c.script).map_err(|e| SimError::Console(e.0))?,
+    };
+    let timeline = Timeline::from_toml(&text, &c.script, contact_origin_m(robot).into())
+        .map_err(|e| SimError::Console(e.0))?;
+    Ok(Some(timeline))
+}
+
+/// The hybrid controller's inputs of one tick from the console frame
+/// `frame`: the measured joint state, the measured tip force (base frame),
+/// the heart motion as the controller knows it, and the surgeon's mode
+/// request, deadman, clutch, tip setpoint and desired force along the
+/// surface normal (`frame.desired_force_n[normal_axis]`). Every input fresh
+/// (`console_stale`, `input_stale` false: the caller sets them). The one
+/// "console frame → controller inputs" glue: the simulator's console-driven
+/// run and the force-controller process (`beatforce_app::ControlLoop`) both
+/// call it. Allocation-free.
+pub fn console_hybrid_input(
+    hybrid: &HybridController,
+    frame: &ConsoleFrame,
+    q_rad: beatforce_d2m2::Vector5,
+    qd_rad_s: beatforce_d2m2::Vector5,
+    tip_force_n: Vector3<f64>,
+    heart: HeartInput,
+) -> HybridInput {
+    let n = hybrid.machine().config().normal_axis;
+    HybridInput {
+        q_rad,
+        qd_rad_s,
+        tip_force_n,
+        heart,
+        request: frame.mode,
+        deadman: frame.deadman,
+        clutch: frame.clutch,
+        tip_setpoint_m: Vector3::from(frame.tip_setpoint_m),
+        desired_force_n: frame.desired_force_n[n],
+        console_stale: false,
+        input_stale: false,
+    }
+}
+
 /// The tip position at first contact: the tip at the robot's home posture,
 /// where every run starts (the controller's `contact_origin_m`).
 pub fn contact_origin_m(robot: &D2m2) -> Vector3<f64> {
@@ -421,12 +473,8 @@ impl Simulation {
         if let Some(c) = &scenario.console {
             let n = axis_index(&scenario.tissue.unilateral_axis).unwrap_or(2);
             surface_m[n] += scenario.robot.into_tissue[n] * c.surface_gap_m;
-            let text = match &scenario.console_script {
-                Some(t) => t.clone(),
-                None => Timeline::load_text(&c.script).map_err(|e| SimError::Console(e.0))?,
-            };
-            let timeline = Timeline::from_toml(&text, &c.script, contact_origin_m.into())
-                .map_err(|e| SimError::Console(e.0))?;
+            let timeline = console_timeline(scenario, robot)?
+                .unwrap_or_else(|| unreachable!("the scenario has a [console]"));
             console = Some((build_hybrid_controller(scenario, robot)?, timeline));
         }
         if scenario.tissue.tangential == "free" {
@@ -563,22 +611,15 @@ impl Simulation {
                 Some((hybrid, timeline, state, acc)) => {
                     let frame = timeline.command(t);
                     let n = hybrid.machine().config().normal_axis;
-                    let out = hybrid.step(
-                        state,
-                        &HybridInput {
-                            q_rad: sensed.q_rad,
-                            qd_rad_s: sensed.qd_rad_s,
-                            tip_force_n: measured,
-                            heart: heart_input,
-                            request: frame.mode,
-                            deadman: frame.deadman,
-                            clutch: frame.clutch,
-                            tip_setpoint_m: Vector3::from(frame.tip_setpoint_m),
-                            desired_force_n: frame.desired_force_n[n],
-                            console_stale: false,
-                            input_stale: false,
-                        },
+                    let input = console_hybrid_input(
+                        hybrid,
+                        &frame,
+                        sensed.q_rad,
+                        sensed.qd_rad_s,
+                        measured,
+                        heart_input,
                     );
+                    let out = hybrid.step(state, &input);
                     acc.observe(
                         t,
                         h,
