@@ -23,7 +23,7 @@ pub struct DriverConfig {
     /// command is applied again; from the next miss on, the hold torque.
     /// [0, 1000].
     pub hold_after_missed: u32,
-    /// Real time: joint damping of the hold torque `τ = −d·q̇`,
+    /// Real time: joint damping of the hold torque `τ = g(q) − d·q̇`,
     /// N·m·s/rad, [0, 0.9].
     pub hold_damping_nm_s_per_rad: f64,
 }

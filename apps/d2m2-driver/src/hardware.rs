@@ -39,6 +39,10 @@ pub trait HardwareInterface {
     /// Joint torques for this cycle, N·m (clamped to the limits), held over
     /// the period; ends the cycle.
     fn write_torques(&mut self, tau_nm: &Vector5) -> Result<(), HardwareError>;
+    /// The gravity torque at `q`, N·m, from the backend's own model: the
+    /// safe hold compensates it, so that a robot whose commands stopped does
+    /// not sag onto the tissue under its own weight.
+    fn gravity_torque(&self, q_rad: &Vector5) -> Vector5;
 }
 
 /// The simulated D2M2: the plant, the force sensor and the heart's ground
@@ -121,6 +125,10 @@ impl HardwareInterface for SimBackend<'_> {
 
     fn read_force_sensor(&mut self) -> Result<[f64; 3], HardwareError> {
         Ok(self.latch().measured_n.into())
+    }
+
+    fn gravity_torque(&self, q_rad: &Vector5) -> Vector5 {
+        self.world.plant().robot().gravity_torque(q_rad)
     }
 
     fn write_torques(&mut self, tau_nm: &Vector5) -> Result<(), HardwareError> {

@@ -42,9 +42,14 @@
 //! * No command for tick `n` by `d_{n+1}`: a **deadline miss**. The last
 //!   good command is applied again, for up to `hold_after_missed`
 //!   consecutive misses (default 3); from the next miss on, the **hold**
-//!   torque `τ = −d·q̇` (zero torque plus joint damping,
-//!   `hold_damping_nm_s_per_rad`, computed here from the encoder
-//!   velocities: a real backend needs nothing beyond the trait).
+//!   torque `τ = g(q) − d·q̇` (gravity compensation from the backend's
+//!   model plus joint damping `hold_damping_nm_s_per_rad`, from the
+//!   encoders): the arm neither sags onto the tissue under its own weight
+//!   nor drives into it. Measured on the console-contact session with the
+//!   controller frozen (SIGSTOP) for 70 ms during 2 N contact: peak force
+//!   12.2 N with a zero-torque hold, 2.07 N with this one. (A freeze longer
+//!   than `command_timeout_s` still disables the robot: zero torque, and
+//!   the simulated arm falls onto the tissue — see the issue notes.)
 //! * No usable command for `command_timeout_s` (default 0.1 s): the robot
 //!   is **disabled** (zero torque, amplifiers off) for the rest of the
 //!   session; the driver keeps its clock running to the end, reports
@@ -227,7 +232,7 @@ fn sense_and_publish(
     n: u64,
     stamp_ns: u64,
     timing: &mut Timing,
-) -> Result<Vector5> {
+) -> Result<(Vector5, Vector5)> {
     let (q, qd) = hw.read_encoders()?;
     let force = hw.read_force_sensor()?;
     let h = hw.heart_truth();
@@ -249,7 +254,7 @@ fn sense_and_publish(
         .js
         .send(&JointState::new(stamp_ns, n, q.into(), qd.into()))
         .with_context(|| format!("tick {n}"))?;
-    Ok(qd)
+    Ok((q, qd))
 }
 
 /// Applies `tau` over this period; `false` (and `out.stopped`) if the plant
@@ -401,8 +406,8 @@ fn run_real_time(
         }
         timing.tick_started(start);
         let stamp_ns = monotonic_now_ns();
-        let qd = match sense_and_publish(hw, ports, n, stamp_ns, timing) {
-            Ok(qd) => qd,
+        let (q, qd) = match sense_and_publish(hw, ports, n, stamp_ns, timing) {
+            Ok(state) => state,
             Err(e) if policy.disabled_at().is_some() => {
                 // Disabled, the simulated arm falls until its state leaves
                 // the channel's bounds (the plant has no joint stops): end.
@@ -443,7 +448,7 @@ fn run_real_time(
                 last_tau
             }
             (Source::RepeatLast, _) => last_tau,
-            (Source::Hold, _) => qd * -damping,
+            (Source::Hold, _) => hw.gravity_torque(&q) - qd * damping,
             (Source::Disabled, _) | (Source::Command, None) => {
                 if out.disabled_at_step.is_none() {
                     out.disabled_at_step = policy.disabled_at();

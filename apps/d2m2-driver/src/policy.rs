@@ -9,7 +9,7 @@
 //!   jitter must not jerk the arm. With no command yet there is nothing to
 //!   repeat: hold.
 //! * **Missed**, more than `hold_after_missed` in a row: the hold torque
-//!   ([`Source::Hold`]: zero torque plus joint damping `τ = −d·q̇`).
+//!   ([`Source::Hold`]: gravity compensation plus joint damping `τ = g(q) − d·q̇`).
 //! * **No usable command for `command_timeout_s`** (since the last one, or
 //!   since the start): disable ([`Source::Disabled`]: zero torque,
 //!   amplifiers off), and stay disabled for the rest of the session —

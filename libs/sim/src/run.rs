@@ -391,6 +391,11 @@ impl<'a> World<'a> {
         &self.profile
     }
 
+    /// The plant (its robot model: what a driver's safe hold compensates).
+    pub fn plant(&self) -> &Plant {
+        &self.sim.plant
+    }
+
     /// The plant's state now.
     pub fn plant_state(&self) -> &PlantState {
         &self.state
