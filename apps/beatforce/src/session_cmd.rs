@@ -580,7 +580,6 @@ fn supervise(
         }
         wait_running(p, &mut beats, startup, stop)?;
     }
-    let _ = args;
     // The session runs until the driver ends (or a signal, or a failure).
     loop {
         if stop.load(Ordering::SeqCst) {
