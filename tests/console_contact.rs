@@ -3,7 +3,9 @@
 //! reproduce `beatforce simulate --scenario console-contact`: the controller
 //! process runs the simulator's mode machine and blended controller.
 
-use beatforce_integration_tests::{TestPrefix, beatforce, bin, stderr, stdout, workspace};
+use beatforce_integration_tests::{
+    TestPrefix, beatforce, bin, largest_axis_difference, stderr, stdout, workspace,
+};
 use serde_json::Value;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -84,26 +86,6 @@ fn simulate(duration: &str) -> Value {
     serde_json::from_str(&stdout(&out)).expect("one JSON object")
 }
 
-const KEYS: [&str; 4] = [
-    "phase2_rms_n",
-    "phase2_max_abs_n",
-    "phase3_rms_n",
-    "peak_force_n",
-];
-
-/// The largest difference of any per-axis metric, N.
-fn largest_difference(a: &Value, b: &Value) -> f64 {
-    let mut worst = 0.0f64;
-    for axis in ["x", "y", "z"] {
-        for key in KEYS {
-            let x = a["axes"][axis][key].as_f64().expect("metric");
-            let y = b["axes"][axis][key].as_f64().expect("metric");
-            worst = worst.max((x - y).abs());
-        }
-    }
-    worst
-}
-
 #[test]
 fn console_contact_in_lockstep_reproduces_simulate() {
     let duration = "24";
@@ -121,7 +103,7 @@ fn console_contact_in_lockstep_reproduces_simulate() {
     // The task reached contact (it pushes 2 N, then 4 N, on z).
     let peak = d["axes"]["z"]["peak_force_n"].as_f64().expect("peak");
     assert!(peak > 3.0, "{d}");
-    let diff = largest_difference(d, &sim);
+    let diff = largest_axis_difference(&d["axes"], &sim["axes"]);
     eprintln!("console-contact --duration {duration}: largest metric difference {diff:e} N");
     assert!(diff < 1e-6, "{diff}: {d}\n{sim}");
 }

@@ -1,7 +1,9 @@
 //! The two-process session in lockstep (`d2m2-driver` + `force-controller`
 //! over real iceoryx2 shared memory) reproduces `beatforce simulate`.
 
-use beatforce_integration_tests::{TestPrefix, beatforce, bin, stderr, stdout, workspace};
+use beatforce_integration_tests::{
+    TestPrefix, beatforce, bin, largest_axis_difference, stderr, stdout, workspace,
+};
 use serde_json::Value;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -72,32 +74,12 @@ fn simulate(scenario: &str, duration: &str) -> Value {
     serde_json::from_str(&stdout(&out)).expect("one JSON object")
 }
 
-const KEYS: [&str; 4] = [
-    "phase2_rms_n",
-    "phase2_max_abs_n",
-    "phase3_rms_n",
-    "peak_force_n",
-];
-
-/// The largest difference of any per-axis metric, N.
-fn largest_difference(a: &Value, b: &Value) -> f64 {
-    let mut worst = 0.0f64;
-    for axis in ["x", "y", "z"] {
-        for key in KEYS {
-            let x = a["axes"][axis][key].as_f64().expect("metric");
-            let y = b["axes"][axis][key].as_f64().expect("metric");
-            worst = worst.max((x - y).abs());
-        }
-    }
-    worst
-}
-
 fn compare(duration: &str) {
     let two = lockstep("paper-fig7", duration);
     let one = simulate("paper-fig7", duration);
     assert_eq!(two["steps"], one["steps"], "{two}\n{one}");
     assert_eq!(two["stopped"], Value::Null, "{two}");
-    let d = largest_difference(&two, &one);
+    let d = largest_axis_difference(&two["axes"], &one["axes"]);
     eprintln!("paper-fig7 --duration {duration}: largest metric difference {d:e} N");
     assert!(d < 1e-6, "{d}: {two}\n{one}");
 }

@@ -7,7 +7,9 @@
 //! Nothing here asserts timing (deadline misses, latency): that depends on
 //! the machine and belongs to benchmarks and the closing figures.
 
-use beatforce_integration_tests::{TestPrefix, beatforce, bin, stderr, stdout, workspace};
+use beatforce_integration_tests::{
+    TestPrefix, beatforce, bin, largest_axis_difference, stderr, stdout, workspace,
+};
 use serde_json::Value;
 use std::collections::BTreeSet;
 use std::path::Path;
@@ -93,23 +95,6 @@ fn beatforce_files(prefix: &str) -> Vec<String> {
     found
 }
 
-fn metric_difference(a: &Value, b: &Value) -> f64 {
-    let mut worst = 0.0f64;
-    for axis in ["x", "y", "z"] {
-        for key in [
-            "phase2_rms_n",
-            "phase2_max_abs_n",
-            "phase3_rms_n",
-            "peak_force_n",
-        ] {
-            let x = a[axis][key].as_f64().expect("metric");
-            let y = b[axis][key].as_f64().expect("metric");
-            worst = worst.max((x - y).abs());
-        }
-    }
-    worst
-}
-
 #[test]
 fn a_lockstep_session_reproduces_simulate_and_replays_identically() {
     let dir = tempfile::tempdir().unwrap();
@@ -134,7 +119,7 @@ fn a_lockstep_session_reproduces_simulate_and_replays_identically() {
     assert!(sim.status.success(), "{}", stderr(&sim));
     let sim: Value = serde_json::from_str(&stdout(&sim)).unwrap();
     assert_eq!(s["control"]["steps"], sim["steps"]);
-    let d = metric_difference(&s["force"]["axes"], &sim["axes"]);
+    let d = largest_axis_difference(&s["force"]["axes"], &sim["axes"]);
     eprintln!("lockstep session vs simulate: largest metric difference {d:e} N");
     assert!(d < 1e-6, "{d}\n{s}\n{sim}");
 

@@ -104,3 +104,26 @@ impl Drop for TestPrefix {
         beatforce_ipc::remove_session_files(&self.0, None);
     }
 }
+
+/// The per-axis force metrics `beatforce simulate --json` and the driver
+/// report (`axes.{x,y,z}.<metric>`).
+pub const AXIS_METRICS: [&str; 4] = [
+    "phase2_rms_n",
+    "phase2_max_abs_n",
+    "phase3_rms_n",
+    "peak_force_n",
+];
+
+/// The largest difference of any per-axis metric between two `axes`
+/// objects, N.
+pub fn largest_axis_difference(a: &serde_json::Value, b: &serde_json::Value) -> f64 {
+    let mut worst = 0.0f64;
+    for axis in ["x", "y", "z"] {
+        for key in AXIS_METRICS {
+            let x = a[axis][key].as_f64().expect("metric");
+            let y = b[axis][key].as_f64().expect("metric");
+            worst = worst.max((x - y).abs());
+        }
+    }
+    worst
+}
