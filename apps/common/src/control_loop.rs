@@ -202,10 +202,7 @@ pub struct ControlLoop {
     blend_s: f64,
     estimate_max_age_ns: u64,
     console_max_age_ns: u64,
-    ticks: u64,
-    saturated_ticks: u64,
-    model_faults: u64,
-    guard_tripped_at_step: Option<u64>,
+    tally: Tally,
     estimate_usable_at_step: Option<u64>,
 }
 
@@ -296,10 +293,7 @@ impl ControlLoop {
             blend_s,
             estimate_max_age_ns: Channel::HeartEstimate.bounds().max_age_ns,
             console_max_age_ns: Channel::ConsoleSetpointCp.bounds().max_age_ns,
-            ticks: 0,
-            saturated_ticks: 0,
-            model_faults: 0,
-            guard_tripped_at_step: None,
+            tally: Tally::default(),
             estimate_usable_at_step: None,
         })
     }
@@ -331,22 +325,22 @@ impl ControlLoop {
 
     /// Ticks computed so far.
     pub fn ticks(&self) -> u64 {
-        self.ticks
+        self.tally.ticks
     }
 
     /// Ticks whose torque exceeded a joint limit (and was clamped).
     pub fn saturated_ticks(&self) -> u64 {
-        self.saturated_ticks
+        self.tally.saturated_ticks
     }
 
     /// Ticks on which the controller's model failed (singularity).
     pub fn model_faults(&self) -> u64 {
-        self.model_faults
+        self.tally.model_faults
     }
 
     /// The step at which the force guard first tripped.
     pub fn guard_tripped_at_step(&self) -> Option<u64> {
-        self.guard_tripped_at_step
+        self.tally.guard_tripped_at_step
     }
 
     /// The step at which the estimate first became usable.
@@ -433,35 +427,20 @@ impl ControlLoop {
             force_desired_n: Vector3::from(desired_n),
         };
         let out = self.controller.step(&mut self.law_state, &input);
-        let tau = self.robot.clamp_torque(&out.tau_nm);
-        if tau != out.tau_nm {
-            self.saturated_ticks += 1;
-        }
-        let mode = if out.model_fault {
-            self.model_faults += 1;
-            faults |= fault::JOINT_STATE;
-            ControllerMode::Fault
-        } else if out.guard_tripped {
-            faults |= fault::FORCE_GUARD;
-            if self.law_state.guard.hold_at_m.iter().all(Option::is_some) {
-                ControllerMode::GuardHold
-            } else {
-                ControllerMode::GuardRetract
-            }
-        } else {
-            ControllerMode::Force
-        };
-        if out.guard_tripped && self.guard_tripped_at_step.is_none() {
-            self.guard_tripped_at_step = Some(js.step);
-        }
-        self.ticks += 1;
-
-        let command = JointTorqueCommand::new(now_ns, js.step, tau.into()).with_inputs(
-            estimate.map_or(0, |e| e.stamp.seq),
-            console.map_or(0, |c| c.stamp.seq),
+        let guard_holding = self.law_state.guard.hold_at_m.iter().all(Option::is_some);
+        let (tau, mode) = self.tally.close(
+            &self.robot,
+            js.step,
+            &out.tau_nm,
+            out.model_fault,
+            out.guard_tripped,
+            guard_holding,
+            ControllerMode::Force,
+            &mut faults,
         );
-        let state = ControllerState::new(now_ns, mode, desired_n, inputs.cf.force_n, faults);
-        TickOutput { command, state }
+        tick_output(
+            now_ns, inputs, tau, mode, desired_n, faults, estimate, console,
+        )
     }
 
     /// The console path's tick (see the module's documentation).
@@ -507,37 +486,94 @@ impl ControlLoop {
         input.console_stale = console_stale;
         input.input_stale = heart_stale;
         let out = hy.controller.step(&mut hy.state, &input);
-        let tau = self.robot.clamp_torque(&out.tau_nm);
-        if tau != out.tau_nm {
+        let guard_holding = hy.state.guard.hold_at_m.iter().all(Option::is_some);
+        let (tau, mode) = self.tally.close(
+            &self.robot,
+            js.step,
+            &out.tau_nm,
+            out.model_fault,
+            out.guard_tripped,
+            guard_holding,
+            wire_mode(out.modes.mode),
+            &mut faults,
+        );
+        let mut desired_n = [0.0; 3];
+        desired_n[hy.controller.machine().config().normal_axis] = out.modes.force_command_n;
+        tick_output(
+            now_ns, inputs, tau, mode, desired_n, faults, estimate, console,
+        )
+    }
+}
+
+/// What the loop counts across ticks, and the post-step rule both paths
+/// share: clamp, count, and the mode and fault bits a step's outcome means.
+#[derive(Debug, Default)]
+struct Tally {
+    ticks: u64,
+    saturated_ticks: u64,
+    model_faults: u64,
+    guard_tripped_at_step: Option<u64>,
+}
+
+impl Tally {
+    /// The clamped torque and the reported mode of a step whose law output
+    /// was `raw_tau` (`running`: the mode when nothing overrides it).
+    #[allow(clippy::too_many_arguments)]
+    fn close(
+        &mut self,
+        robot: &D2m2,
+        step: u64,
+        raw_tau: &Vector5,
+        model_fault: bool,
+        guard_tripped: bool,
+        guard_holding: bool,
+        running: ControllerMode,
+        faults: &mut u32,
+    ) -> (Vector5, ControllerMode) {
+        let tau = robot.clamp_torque(raw_tau);
+        if tau != *raw_tau {
             self.saturated_ticks += 1;
         }
-        let mode = if out.model_fault {
+        let mode = if model_fault {
             self.model_faults += 1;
-            faults |= fault::JOINT_STATE;
+            *faults |= fault::JOINT_STATE;
             ControllerMode::Fault
-        } else if out.guard_tripped {
-            faults |= fault::FORCE_GUARD;
-            if hy.state.guard.hold_at_m.iter().all(Option::is_some) {
+        } else if guard_tripped {
+            *faults |= fault::FORCE_GUARD;
+            if guard_holding {
                 ControllerMode::GuardHold
             } else {
                 ControllerMode::GuardRetract
             }
         } else {
-            wire_mode(out.modes.mode)
+            running
         };
-        if out.guard_tripped && self.guard_tripped_at_step.is_none() {
-            self.guard_tripped_at_step = Some(js.step);
+        if guard_tripped && self.guard_tripped_at_step.is_none() {
+            self.guard_tripped_at_step = Some(step);
         }
         self.ticks += 1;
-        let mut desired_n = [0.0; 3];
-        desired_n[hy.controller.machine().config().normal_axis] = out.modes.force_command_n;
-        let command = JointTorqueCommand::new(now_ns, js.step, tau.into()).with_inputs(
-            estimate.map_or(0, |e| e.stamp.seq),
-            console.map_or(0, |c| c.stamp.seq),
-        );
-        let state = ControllerState::new(now_ns, mode, desired_n, inputs.cf.force_n, faults);
-        TickOutput { command, state }
+        (tau, mode)
     }
+}
+
+/// The command (stamped as the tick, naming its inputs) and the state.
+#[allow(clippy::too_many_arguments)]
+fn tick_output(
+    now_ns: u64,
+    inputs: &TickInputs<'_>,
+    tau: Vector5,
+    mode: ControllerMode,
+    desired_n: [f64; 3],
+    faults: u32,
+    estimate: Option<&HeartEstimate>,
+    console: Option<&ConsoleCommand>,
+) -> TickOutput {
+    let command = JointTorqueCommand::new(now_ns, inputs.js.step, tau.into()).with_inputs(
+        estimate.map_or(0, |e| e.stamp.seq),
+        console.map_or(0, |c| c.stamp.seq),
+    );
+    let state = ControllerState::new(now_ns, mode, desired_n, inputs.cf.force_n, faults);
+    TickOutput { command, state }
 }
 
 #[cfg(test)]
