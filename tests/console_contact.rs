@@ -106,4 +106,24 @@ fn console_contact_in_lockstep_reproduces_simulate() {
     let diff = largest_axis_difference(&d["axes"], &sim["axes"]);
     eprintln!("console-contact --duration {duration}: largest metric difference {diff:e} N");
     assert!(diff < 1e-6, "{diff}: {d}\n{sim}");
+    // The task metrics the driver computes from its plant's truth and the
+    // controller's states equal the simulator's, tick for tick.
+    let (c, s) = (&d["contact"], &sim["contact"]);
+    assert_eq!(c["contact_ticks"], s["contact_ticks"], "{c}\n{s}");
+    assert_eq!(c["observed_ticks"], ticks, "{c}");
+    assert_eq!(d["controller_states_unmatched"], 0, "{d}");
+    assert_eq!(c["transitions"], s["transitions"], "{c}\n{s}");
+    for key in [
+        "normal_force_rms_n",
+        "tangential_tracking_rms_mm",
+        "peak_force_n",
+        "peak_force_rate_n_s",
+        "max_torque_step_nm",
+    ] {
+        let (a, b) = (c[key].as_f64().expect(key), s[key].as_f64().expect(key));
+        assert!(
+            (a - b).abs() <= 1e-9 * b.abs().max(1.0),
+            "{key}: {a} vs {b}"
+        );
+    }
 }

@@ -68,12 +68,25 @@ fn the_keyboard_console_engages_contact_changes_the_force_and_retracts() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("tui.mcap");
     let status = dir.path().join("status");
+    // The console-contact session (the controller runs the mode machine),
+    // on the heart estimator's output so that the screen shows its heart
+    // rate.
+    let config = dir.path().join("session.toml");
+    let shipped = std::fs::read_to_string(workspace().join("config/session-console-contact.toml"))
+        .expect("config/session-console-contact.toml");
+    assert!(shipped.contains("heart_input = \"truth\""), "{shipped}");
+    std::fs::write(
+        &config,
+        shipped.replace("heart_input = \"truth\"", "heart_input = \"estimate\""),
+    )
+    .unwrap();
     // The session keeps the terminal (the console's screen, then the
     // summary); its exit status goes to a file; the pane stays open after.
     let cmd = format!(
-        "cd {} && {} session --console keyboard --duration 30 --prefix {prefix} --out {}; echo \"exit=$?\" > {}; sleep 60",
+        "cd {} && {} session --config {} --console keyboard --duration 40 --prefix {prefix} --out {}; echo \"exit=$?\" > {}; sleep 60",
         workspace().display(),
         bin("beatforce").display(),
+        config.display(),
         out.display(),
         status.display()
     );
@@ -109,24 +122,43 @@ fn the_keyboard_console_engages_contact_changes_the_force_and_retracts() {
         s.contains("desired   +2.00 N")
     });
     assert!(ok, "the controller's desired force 2 N on the normal:\n{s}");
-    let (contact, s) = tmux.wait_for("CONTACT", 20, |s| s.contains("controller mode: CONTACT"));
-    if !contact {
-        eprintln!(
-            "SKIPPED mode check: the controller never reported CONTACT (its mode machine is not wired yet); screen:\n{s}"
-        );
-    }
+    // The approach at 5 mm/s over the 10 mm gap: contact within ~3 s.
+    let (ok, s) = tmux.wait_for("CONTACT", 20, |s| s.contains("controller mode: CONTACT"));
+    assert!(ok, "the controller never reported CONTACT:\n{s}");
+    // The live figures: the estimator's heart rate (the shipped recording
+    // beats at 72 bpm), the controller state's latency, the tracking age.
+    let (ok, s) = tmux.wait_for("heart rate and latency", 10, |s| {
+        s.contains(" bpm") && s.contains("converged") && s.contains("ms after sensing")
+    });
+    assert!(ok, "heart rate / latency:\n{s}");
+    let bpm = s
+        .split("heart rate ")
+        .nth(1)
+        .and_then(|r| r.split(" bpm").next())
+        .and_then(|v| v.trim().parse::<f64>().ok())
+        .expect("heart rate NN bpm");
+    assert!((60.0..=85.0).contains(&bpm), "heart rate {bpm} bpm:\n{s}");
+
+    // Change the force in contact: 2 N → 3 N.
+    tmux.keys(&["+", "+"]);
+    let (ok, s) = tmux.wait_for("the 3 N request", 5, |s| {
+        s.contains("requested force 3.0 N")
+    });
+    assert!(ok, "requested 3 N:\n{s}");
+    let (ok, s) = tmux.wait_for("the controller's 3 N", 10, |s| {
+        s.contains("desired   +3.00 N") && s.contains("controller mode: CONTACT")
+    });
+    assert!(ok, "the controller's desired force 3 N in contact:\n{s}");
 
     tmux.keys(&["x"]);
     let (ok, s) = tmux.wait_for("the POSITION request", 5, |s| {
         s.contains("requested mode: POSITION")
     });
     assert!(ok, "leave-contact request:\n{s}");
-    if contact {
-        let (left, s) = tmux.wait_for("RETRACT or FREE", 20, |s| {
-            s.contains("controller mode: RETRACT") || s.contains("controller mode: FREE")
-        });
-        assert!(left, "the controller never left contact:\n{s}");
-    }
+    let (left, s) = tmux.wait_for("RETRACT or FREE", 20, |s| {
+        s.contains("controller mode: RETRACT") || s.contains("controller mode: FREE")
+    });
+    assert!(left, "the controller never left contact:\n{s}");
 
     tmux.keys(&["q"]);
     let end = Instant::now() + Duration::from_secs(40);

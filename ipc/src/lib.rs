@@ -125,8 +125,8 @@ pub use liveness::{
 };
 pub use messages::{
     ConsoleCommand, ControllerMode, ControllerState, HeartEstimate, HeartTruth, Heartbeat,
-    JointState, JointTorqueCommand, Message, ModeRequest, ProcessKind, ProcessState, Stamp,
-    TipWrench, TrackerStatus, TrackingSample, fault,
+    JointState, JointTorqueCommand, MAX_HEART_RATE_HZ, Message, ModeRequest, ProcessKind,
+    ProcessState, Stamp, TipWrench, TrackerStatus, TrackingSample, fault,
 };
 pub use port::{Publisher, SendReport, Subscriber, WaitOutcome};
 pub use session::{

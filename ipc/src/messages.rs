@@ -333,7 +333,7 @@ pub struct TrackerStatus {
 /// Heart-motion estimate for the force controller (`heart/estimate`).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("beatforce::v1::HeartEstimate")]
+#[type_name("beatforce::v2::HeartEstimate")]
 pub struct HeartEstimate {
     /// `capture_ns` is the instant the estimate is for.
     pub stamp: Stamp,
@@ -347,6 +347,9 @@ pub struct HeartEstimate {
     pub position_std_m: f64,
     /// Age of the newest tracking measurement used, ns.
     pub newest_measurement_age_ns: u64,
+    /// The estimated heart rate, Hz, in [0, 5]; 0 for estimators that do
+    /// not model it.
+    pub heart_rate_hz: f64,
     /// 1 once the estimator has converged.
     pub converged: u8,
     /// 1 if tracking is stale (the estimate is a pure prediction).
@@ -354,6 +357,9 @@ pub struct HeartEstimate {
     /// Zero.
     pub _pad: [u8; 6],
 }
+
+/// The largest heart rate an estimate may carry, Hz (300 beats/min).
+pub const MAX_HEART_RATE_HZ: f64 = 5.0;
 
 /// Ground-truth heart motion of the simulated plant (`heart/measured_cp`).
 /// A type of its own, so the controller can never take the truth for an
@@ -396,14 +402,23 @@ pub struct ConsoleCommand {
 /// The force controller's state (`controller/operating_state`).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("beatforce::v1::ControllerState")]
+#[type_name("beatforce::v2::ControllerState")]
 pub struct ControllerState {
     /// Capture time and sequence.
     pub stamp: Stamp,
-    /// Desired contact force, N.
+    /// The driver tick (`JointState::step`) this state answers.
+    pub answers_step: u64,
+    /// Desired contact force the law regulates to (rate limited), N.
     pub desired_force_n: [f64; 3],
+    /// The desired contact force as requested (the surgeon's, or the
+    /// scenario's command profile), N.
+    pub requested_force_n: [f64; 3],
     /// Measured contact force, N.
     pub measured_force_n: [f64; 3],
+    /// The effective tip setpoint of the console mode machine (the
+    /// surgeon's plus the clutch offset; relative to the heart point in
+    /// Contact), m, base frame; zero without a console.
+    pub setpoint_m: [f64; 3],
     /// [`fault`] bits.
     pub fault_bits: u32,
     /// A [`ControllerMode`].
@@ -438,10 +453,10 @@ const _: () = {
     assert!(size_of::<JointTorqueCommand>() == 80);
     assert!(size_of::<TrackerStatus>() == 48);
     assert!(size_of::<TrackingSample>() == 48);
-    assert!(size_of::<HeartEstimate>() == 112);
+    assert!(size_of::<HeartEstimate>() == 120);
     assert!(size_of::<HeartTruth>() == 88);
     assert!(size_of::<ConsoleCommand>() == 72);
-    assert!(size_of::<ControllerState>() == 72);
+    assert!(size_of::<ControllerState>() == 128);
     assert!(size_of::<Heartbeat>() == 24);
     assert!(align_of::<JointState>() == 8);
     assert!(align_of::<Heartbeat>() == 8);
@@ -542,10 +557,16 @@ impl HeartEstimate {
             xdd_m_s2,
             position_std_m,
             newest_measurement_age_ns,
+            heart_rate_hz: 0.0,
             converged: flag_to_wire(converged),
             tracking_stale: flag_to_wire(tracking_stale),
             _pad: [0; 6],
         }
+    }
+    /// The same estimate with the estimated heart rate, Hz.
+    pub fn with_heart_rate(mut self, heart_rate_hz: f64) -> Self {
+        self.heart_rate_hz = heart_rate_hz;
+        self
     }
     /// The converged flag.
     pub fn converged(&self) -> Option<bool> {
@@ -614,12 +635,28 @@ impl ControllerState {
     ) -> Self {
         Self {
             stamp: Stamp::at(capture_ns),
+            answers_step: 0,
             desired_force_n,
+            requested_force_n: desired_force_n,
             measured_force_n,
+            setpoint_m: [0.0; 3],
             fault_bits,
             mode: mode.to_wire(),
             _pad: [0; 3],
         }
+    }
+    /// The same state, naming the tick it answers, the force as requested
+    /// and the mode machine's setpoint.
+    pub fn with_task(
+        mut self,
+        answers_step: u64,
+        requested_force_n: [f64; 3],
+        setpoint_m: [f64; 3],
+    ) -> Self {
+        self.answers_step = answers_step;
+        self.requested_force_n = requested_force_n;
+        self.setpoint_m = setpoint_m;
+        self
     }
     /// The mode.
     pub fn mode(&self) -> Option<ControllerMode> {
@@ -673,10 +710,10 @@ message!(TipWrench, "beatforce::v1::TipWrench");
 message!(JointTorqueCommand, "beatforce::v2::JointTorqueCommand");
 message!(TrackerStatus, "beatforce::v1::TrackerStatus");
 message!(TrackingSample, "beatforce::v1::TrackingSample");
-message!(HeartEstimate, "beatforce::v1::HeartEstimate");
+message!(HeartEstimate, "beatforce::v2::HeartEstimate");
 message!(HeartTruth, "beatforce::v1::HeartTruth");
 message!(ConsoleCommand, "beatforce::v1::ConsoleCommand");
-message!(ControllerState, "beatforce::v1::ControllerState");
+message!(ControllerState, "beatforce::v2::ControllerState");
 message!(Heartbeat, "beatforce::v1::Heartbeat");
 
 trait Check {
@@ -739,9 +776,10 @@ impl Check for HeartEstimate {
             &self.x_m,
             &self.xd_m_s,
             &self.xdd_m_s2,
-            &[self.position_std_m],
+            &[self.position_std_m, self.heart_rate_hz],
         ])?;
         check_motion(&self.x_m, &self.xd_m_s, &self.xdd_m_s2, b)?;
+        require((0.0..=MAX_HEART_RATE_HZ).contains(&self.heart_rate_hz))?;
         require(
             self.position_std_m >= 0.0
                 && self.position_std_m <= b.position_std_m
@@ -779,9 +817,17 @@ impl Check for ControllerState {
                 && ControllerMode::from_wire(self.mode).is_some()
                 && self.fault_bits & !fault::ALL == 0,
         )?;
-        finite_then(&[&self.desired_force_n, &self.measured_force_n])?;
+        finite_then(&[
+            &self.desired_force_n,
+            &self.requested_force_n,
+            &self.measured_force_n,
+            &self.setpoint_m,
+        ])?;
         require(
-            norm3(&self.desired_force_n) <= b.force_n && norm3(&self.measured_force_n) <= b.force_n,
+            norm3(&self.desired_force_n) <= b.force_n
+                && norm3(&self.requested_force_n) <= b.force_n
+                && norm3(&self.measured_force_n) <= b.force_n
+                && norm3(&self.setpoint_m) <= b.position_m,
         )
     }
 }

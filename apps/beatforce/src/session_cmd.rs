@@ -60,6 +60,10 @@ pub struct Args {
     /// The MCAP recording (overrides the file's `out`).
     #[arg(long, value_name = "FILE.mcap")]
     pub out: Option<PathBuf>,
+    /// The heart-motion recording (MCAP or `t,x,y,z` CSV; overrides the
+    /// file's `heart`), e.g. an in vivo track.
+    #[arg(long, value_name = "FILE")]
+    pub heart: Option<String>,
     /// Lockstep: the driver advances simulated time only when the command
     /// of each tick has arrived (reproduces `beatforce simulate`).
     #[arg(long)]
@@ -248,6 +252,10 @@ pub fn run(args: Args) -> Result<()> {
             bail!("--duration {d}: out of range (0, 3600]");
         }
         cfg.duration_s = d;
+    }
+    if let Some(heart) = &args.heart {
+        beatforce_heart::HeartSource::load(heart, 0).with_context(|| format!("--heart {heart}"))?;
+        cfg.heart = heart.clone();
     }
     let out = args.out.clone().unwrap_or_else(|| cfg.out.clone());
     let prefix = args
@@ -743,6 +751,7 @@ fn summarize(procs: &[Proc], out: &Path, prefix: &str, lockstep: bool, interrupt
             "peak_force_n": pick("peak_force_n"),
             "stopped": pick("stopped"),
         },
+        "contact": pick("contact"),
         "recording": {
             "path": out.display().to_string(),
             "complete": complete,
@@ -793,6 +802,17 @@ fn print_text(s: &Value) {
             f("phase2_max_abs_n"),
             f("phase3_rms_n"),
             f("peak_force_n")
+        );
+    }
+    let t = &s["contact"];
+    if t.is_object() {
+        let f = |k: &str| t[k].as_f64().unwrap_or(f64::NAN);
+        println!(
+            "contact task: normal force rms {:.4} N · tangential tracking rms {:.3} mm · peak force {:.3} N · peak rate {:.1} N/s",
+            f("normal_force_rms_n"),
+            f("tangential_tracking_rms_mm"),
+            f("peak_force_n"),
+            f("peak_force_rate_n_s")
         );
     }
     let r = &s["recording"];

@@ -147,18 +147,7 @@ struct JsonReport<'a> {
     estimate_usable_at_s: Option<f64>,
     /// A console-driven scenario's task metrics.
     #[serde(skip_serializing_if = "Option::is_none")]
-    contact: Option<JsonContact>,
-}
-
-#[derive(Serialize)]
-struct JsonContact {
-    normal_force_rms_n: f64,
-    tangential_tracking_rms_mm: f64,
-    peak_force_n: f64,
-    peak_force_rate_n_s: f64,
-    max_torque_step_nm: f64,
-    contact_ticks: usize,
-    transitions: Vec<(f64, &'static str)>,
+    contact: Option<serde_json::Value>,
 }
 
 pub fn json_axes(r: &RunResult) -> JsonAxes {
@@ -226,15 +215,7 @@ pub fn run(args: Args) -> Result<()> {
                 .heart_estimated
                 .then_some(args.tracking.estimator.as_str()),
             estimate_usable_at_s: result.estimate_usable_at_s,
-            contact: result.contact.as_ref().map(|c| JsonContact {
-                normal_force_rms_n: c.normal_force_rms_n,
-                tangential_tracking_rms_mm: c.tangential_tracking_rms_mm,
-                peak_force_n: c.peak_force_n,
-                peak_force_rate_n_s: c.peak_force_rate_n_s,
-                max_torque_step_nm: c.max_torque_step_nm,
-                contact_ticks: c.contact_ticks,
-                transitions: c.transitions.iter().map(|(t, m)| (*t, m.name())).collect(),
-            }),
+            contact: result.contact.as_ref().map(beatforce_app::contact_json),
         };
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

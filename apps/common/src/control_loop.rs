@@ -187,6 +187,22 @@ pub fn wire_mode(m: Mode) -> ControllerMode {
     }
 }
 
+/// The console mode machine's mode a reported [`ControllerMode`] stands for:
+/// the inverse of [`wire_mode`], and for the force path's and the guard's
+/// modes the nearest one (Idle and GuardHold: Hold; Force: Contact;
+/// GuardRetract: Retract). Used where the reported mode is all there is
+/// (the driver's task metrics).
+pub fn machine_mode(m: ControllerMode) -> Mode {
+    match m {
+        ControllerMode::Position => Mode::Free,
+        ControllerMode::Approach => Mode::Approach,
+        ControllerMode::Contact | ControllerMode::Force => Mode::Contact,
+        ControllerMode::Retract | ControllerMode::GuardRetract => Mode::Retract,
+        ControllerMode::Hold | ControllerMode::GuardHold | ControllerMode::Idle => Mode::Hold,
+        ControllerMode::Fault => Mode::Fault,
+    }
+}
+
 /// The force-control loop of a scenario, one tick per [`ControlLoop::step`].
 pub struct ControlLoop {
     scenario: Scenario,
@@ -438,8 +454,9 @@ impl ControlLoop {
             ControllerMode::Force,
             &mut faults,
         );
+        let task = (desired_n, [0.0; 3]);
         tick_output(
-            now_ns, inputs, tau, mode, desired_n, faults, estimate, console,
+            now_ns, inputs, tau, mode, desired_n, task, faults, estimate, console,
         )
     }
 
@@ -499,8 +516,9 @@ impl ControlLoop {
         );
         let mut desired_n = [0.0; 3];
         desired_n[hy.controller.machine().config().normal_axis] = out.modes.force_command_n;
+        let task = (frame.desired_force_n, out.modes.setpoint_m);
         tick_output(
-            now_ns, inputs, tau, mode, desired_n, faults, estimate, console,
+            now_ns, inputs, tau, mode, desired_n, task, faults, estimate, console,
         )
     }
 }
@@ -556,7 +574,8 @@ impl Tally {
     }
 }
 
-/// The command (stamped as the tick, naming its inputs) and the state.
+/// The command (stamped as the tick, naming its inputs) and the state
+/// (`task`: the force as requested and the mode machine's setpoint).
 #[allow(clippy::too_many_arguments)]
 fn tick_output(
     now_ns: u64,
@@ -564,6 +583,7 @@ fn tick_output(
     tau: Vector5,
     mode: ControllerMode,
     desired_n: [f64; 3],
+    task: ([f64; 3], [f64; 3]),
     faults: u32,
     estimate: Option<&HeartEstimate>,
     console: Option<&ConsoleCommand>,
@@ -572,7 +592,11 @@ fn tick_output(
         estimate.map_or(0, |e| e.stamp.seq),
         console.map_or(0, |c| c.stamp.seq),
     );
-    let state = ControllerState::new(now_ns, mode, desired_n, inputs.cf.force_n, faults);
+    let state = ControllerState::new(now_ns, mode, desired_n, inputs.cf.force_n, faults).with_task(
+        inputs.js.step,
+        task.0,
+        task.1,
+    );
     TickOutput { command, state }
 }
 
@@ -736,6 +760,20 @@ mod tests {
             M::Position => ModeRequest::Position,
             M::Force => ModeRequest::Force,
             M::Reset => ModeRequest::Reset,
+        }
+    }
+
+    #[test]
+    fn machine_mode_inverts_wire_mode() {
+        for m in [
+            Mode::Free,
+            Mode::Approach,
+            Mode::Contact,
+            Mode::Retract,
+            Mode::Hold,
+            Mode::Fault,
+        ] {
+            assert_eq!(machine_mode(wire_mode(m)), m);
         }
     }
 

@@ -26,12 +26,14 @@ mod report;
 mod tracking;
 
 pub use config::{check_range, check_range_closed, load_toml, parse_toml, read_toml};
-pub use control_loop::{ControlLoop, DesiredForce, HeartFeed, TickInputs, TickOutput};
+pub use control_loop::{
+    ControlLoop, DesiredForce, HeartFeed, TickInputs, TickOutput, machine_mode, wire_mode,
+};
 pub use follow::{
     Beat, Followed, StepFollower, Stepped, Tick, TickFollower, follow, open_session,
     science_time_s, wire_time_ns,
 };
-pub use report::{ChannelCounts, ProcessReport};
+pub use report::{ChannelCounts, ProcessReport, contact_json};
 pub use tracking::TrackingArgs;
 
 use anyhow::{Context, Result};

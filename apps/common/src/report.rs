@@ -73,3 +73,24 @@ impl ProcessReport {
         Ok(())
     }
 }
+
+/// A console task's metrics as JSON, the same object in `beatforce simulate
+/// --json` (`contact`) and in the driver's report (`details.contact`):
+/// `normal_force_rms_n, tangential_tracking_rms_mm, peak_force_n,
+/// peak_force_rate_n_s, max_torque_step_nm, contact_ticks, observed_ticks,
+/// transitions: [[t_s, mode], …], transitions_dropped`.
+pub fn contact_json(c: &beatforce_sim::ContactMetrics) -> serde_json::Value {
+    let transitions: Vec<(f64, &'static str)> =
+        c.transitions.iter().map(|(t, m)| (*t, m.name())).collect();
+    serde_json::json!({
+        "normal_force_rms_n": c.normal_force_rms_n,
+        "tangential_tracking_rms_mm": c.tangential_tracking_rms_mm,
+        "peak_force_n": c.peak_force_n,
+        "peak_force_rate_n_s": c.peak_force_rate_n_s,
+        "max_torque_step_nm": c.max_torque_step_nm,
+        "contact_ticks": c.contact_ticks,
+        "observed_ticks": c.observed_ticks,
+        "transitions": transitions,
+        "transitions_dropped": c.transitions_dropped,
+    })
+}

@@ -87,6 +87,11 @@ pub struct Shared {
     measured_n: [AtomicF64; 3],
     est_std_m: AtomicF64,
     est_converged: AtomicU8,
+    est_rate_hz: AtomicF64,
+    est_age_ns: AtomicU64,
+    /// Sensing instant of the newest controller state → its arrival here,
+    /// ns; `u64::MAX`: unknown (lockstep, or none yet).
+    state_age_ns: AtomicU64,
 }
 
 impl Shared {
@@ -94,6 +99,7 @@ impl Shared {
         let s = Self::default();
         s.ctrl_mode.store(NONE, Ordering::Relaxed);
         s.est_converged.store(NONE, Ordering::Relaxed);
+        s.state_age_ns.store(u64::MAX, Ordering::Relaxed);
         s.store_request(&Surgeon::default());
         s
     }
@@ -108,8 +114,11 @@ impl Shared {
         self.clutch.store(s.clutch, Ordering::Relaxed);
     }
 
-    /// The controller's newest state (tick thread).
-    pub fn store_controller(&self, c: &ControllerState) {
+    /// The controller's newest state (tick thread), `age_ns` after the
+    /// sensing instant it answers (`None`: unknown).
+    pub fn store_controller(&self, c: &ControllerState, age_ns: Option<u64>) {
+        self.state_age_ns
+            .store(age_ns.unwrap_or(u64::MAX), Ordering::Relaxed);
         self.ctrl_mode.store(c.mode, Ordering::Relaxed);
         self.ctrl_faults.store(c.fault_bits, Ordering::Relaxed);
         for k in 0..3 {
@@ -122,6 +131,9 @@ impl Shared {
     pub fn store_estimate(&self, e: &HeartEstimate) {
         self.est_std_m.store(e.position_std_m);
         self.est_converged.store(e.converged, Ordering::Relaxed);
+        self.est_rate_hz.store(e.heart_rate_hz);
+        self.est_age_ns
+            .store(e.newest_measurement_age_ns, Ordering::Relaxed);
     }
 }
 
@@ -195,7 +207,9 @@ impl Default for Surgeon {
             target_offset_m: [0.0; 3],
             master_m: [0.0; 3],
             force_n: 0.0,
-            mode: ModeRequest::Idle,
+            // Follow in position as soon as the deadman is held (the
+            // controller leaves Hold only on a Position request).
+            mode: ModeRequest::Position,
             deadman: false,
             clutch: false,
         }
@@ -399,7 +413,7 @@ pub fn mode_name(m: ControllerMode) -> &'static str {
 fn request_name(m: ModeRequest) -> &'static str {
     match m {
         ModeRequest::Force => "FORCE (engage contact)",
-        ModeRequest::Position => "POSITION (leave contact)",
+        ModeRequest::Position => "POSITION (follow; leaves contact)",
         ModeRequest::Idle => "IDLE",
         ModeRequest::NoChange => "NO CHANGE",
         ModeRequest::Reset => "RESET",
@@ -425,7 +439,7 @@ fn draw(f: &mut Frame, sh: &Shared, s: &Surgeon, info: &ScreenInfo) {
         Constraint::Length(3), // deadman
         Constraint::Length(6), // modes and requests
         Constraint::Length(8), // force bars
-        Constraint::Length(4), // setpoint, estimate
+        Constraint::Length(5), // setpoint, estimate, latency
         Constraint::Length(3), // faults, recording
         Constraint::Min(5),    // keys
     ])
@@ -524,10 +538,29 @@ fn draw(f: &mut Frame, sh: &Shared, s: &Surgeon, info: &ScreenInfo) {
     let tg = s.target_offset_m.map(|v| v * 1e3);
     let conv = match sh.est_converged.load(Ordering::Relaxed) {
         NONE => "no estimate yet".to_owned(),
-        c => format!(
-            "position_std {:.3} mm · {}",
-            sh.est_std_m.load() * 1e3,
-            if c == 1 { "converged" } else { "NOT converged" }
+        c => {
+            let hz = sh.est_rate_hz.load();
+            let rate = if hz > 0.0 {
+                format!("heart rate {:.0} bpm", hz * 60.0)
+            } else {
+                "heart rate not modelled".to_owned()
+            };
+            format!(
+                "{rate} · position_std {:.3} mm · {}",
+                sh.est_std_m.load() * 1e3,
+                if c == 1 { "converged" } else { "NOT converged" }
+            )
+        }
+    };
+    let latency = match sh.state_age_ns.load(Ordering::Relaxed) {
+        u64::MAX => "controller state: — (none yet, or lockstep)".to_owned(),
+        ns => format!("controller state {:.2} ms after sensing", ns as f64 * 1e-6),
+    };
+    let tracking = match sh.est_converged.load(Ordering::Relaxed) {
+        NONE => String::new(),
+        _ => format!(
+            " · newest tracking frame {:.0} ms old (predicted across)",
+            sh.est_age_ns.load(Ordering::Relaxed) as f64 * 1e-6
         ),
     };
     f.render_widget(
@@ -537,6 +570,7 @@ fn draw(f: &mut Frame, sh: &Shared, s: &Surgeon, info: &ScreenInfo) {
                 sp[0], sp[1], sp[2], tg[0], tg[1], tg[2]
             )),
             Line::from(format!("heart estimate: {conv}")),
+            Line::from(format!("latency: {latency}{tracking}")),
         ])
         .block(Block::new().borders(Borders::ALL)),
         rows[3],
@@ -571,7 +605,7 @@ fn draw(f: &mut Frame, sh: &Shared, s: &Surgeon, info: &ScreenInfo) {
                 st.key_step_mm * st.motion_scale
             )),
             Line::from(format!(
-                "c: engage contact · x: leave contact · +/-: force ±{} N (0–{} N) · space: clutch · d: deadman · q: quit",
+                "c: engage contact · x: follow / leave contact · +/-: force ±{} N (0–{} N) · space: clutch · d: deadman · q: quit",
                 st.force_step_n, st.max_force_n
             )),
         ])

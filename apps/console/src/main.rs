@@ -237,7 +237,13 @@ fn serve(
                 if let (Some(sh), Some(f)) = (shared, feeds.as_mut()) {
                     let now = beatforce_ipc::monotonic_now_ns();
                     match f.state.receive_latest(now) {
-                        Ok(Some(c)) => sh.store_controller(&c),
+                        Ok(Some(c)) => {
+                            // Sensing instant → here (meaningless in
+                            // lockstep, whose stamps are simulated time).
+                            let age_ns = (!cli.session.lockstep)
+                                .then(|| now.saturating_sub(c.stamp.capture_ns));
+                            sh.store_controller(&c, age_ns);
+                        }
                         Ok(None) => {}
                         Err(e) => break Err(e.into()),
                     }

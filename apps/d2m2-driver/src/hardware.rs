@@ -2,7 +2,8 @@
 
 use beatforce_d2m2::Vector5;
 use beatforce_heart::HeartSample;
-use beatforce_sim::{AxisMetrics, Sensed, Simulation, World};
+use beatforce_ipc::ControllerState;
+use beatforce_sim::{AxisMetrics, ContactMeter, ContactMetrics, Sensed, Simulation, World};
 
 /// Why the hardware refused or failed.
 #[derive(Debug, Clone, PartialEq)]
@@ -53,7 +54,26 @@ pub struct SimBackend<'a> {
     sensed: Option<Sensed>,
     enabled: bool,
     estopped: bool,
+    task: Option<TaskMeter>,
 }
+
+/// A console scenario's task metrics from the plant's truth: the truth of
+/// the last [`TaskMeter::RING`] ticks waits for the controller state
+/// answering it (`controller/operating_state` arrives after the tick).
+struct TaskMeter {
+    meter: ContactMeter,
+    ring: Box<[Option<TickTruth>]>,
+    /// Controller states whose tick had left the ring or never was.
+    unmatched: u64,
+}
+
+impl TaskMeter {
+    const RING: usize = 1024;
+}
+
+/// The truth of one tick: the tick, its time (s), the true normal force
+/// (N), the tip relative to the true heart point (m).
+type TickTruth = (u64, f64, f64, [f64; 3]);
 
 impl<'a> SimBackend<'a> {
     /// The world of `sim` with the heart source `heart`, at tick 0.
@@ -63,7 +83,44 @@ impl<'a> SimBackend<'a> {
             sensed: None,
             enabled: false,
             estopped: false,
+            task: sim.contact_meter().map(|meter| TaskMeter {
+                meter,
+                ring: vec![None; TaskMeter::RING].into_boxed_slice(),
+                unmatched: 0,
+            }),
         }
+    }
+
+    /// Feeds the controller state of a past tick to the console task's
+    /// metrics (no-op without a `[console]` scenario).
+    pub fn observe_controller(&mut self, state: &ControllerState) {
+        let Some(task) = self.task.as_mut() else {
+            return;
+        };
+        let step = state.answers_step;
+        match (task.ring[step as usize % TaskMeter::RING], state.mode()) {
+            (Some((n, t_s, force_n, tip_rel_m)), Some(mode)) if n == step => {
+                let mode = beatforce_app::machine_mode(mode);
+                let axis = task.meter.normal_axis();
+                task.meter.observe_mode(
+                    t_s,
+                    mode,
+                    state.requested_force_n[axis],
+                    force_n,
+                    tip_rel_m,
+                    state.setpoint_m,
+                );
+            }
+            _ => task.unmatched += 1,
+        }
+    }
+
+    /// The console task's metrics so far and the controller states that
+    /// matched no tick (`None` without a `[console]` scenario).
+    pub fn task_metrics(&self) -> Option<(ContactMetrics, u64)> {
+        self.task
+            .as_ref()
+            .map(|t| (t.meter.clone().finish(), t.unmatched))
     }
 
     /// Ticks the scenario asks for.
@@ -133,13 +190,25 @@ impl HardwareInterface for SimBackend<'_> {
 
     fn write_torques(&mut self, tau_nm: &Vector5) -> Result<(), HardwareError> {
         // The cycle is sensed exactly once, even if nobody read it.
-        self.latch();
+        let s = self.latch();
         self.sensed = None;
         let tau = if self.enabled {
             *tau_nm
         } else {
             Vector5::zeros()
         };
+        if let Some(task) = self.task.as_mut() {
+            let axis = task.meter.normal_axis();
+            let f = s.contact.force_n[axis];
+            task.meter
+                .observe_plant(f, &self.world.plant().robot().clamp_torque(&tau));
+            task.ring[s.n % TaskMeter::RING] = Some((
+                s.n as u64,
+                s.t_s,
+                f,
+                (s.contact.tip_m - s.heart.position_m).into(),
+            ));
+        }
         self.world
             .apply(&tau)
             .map_err(|e| HardwareError::Fault(e.to_string()))

@@ -90,8 +90,9 @@ use beatforce_app::{Beat, ProcessReport, SessionArgs};
 use beatforce_d2m2::{D2m2, Vector5};
 use beatforce_heart::HeartSource;
 use beatforce_ipc::{
-    Channel, HeartTruth, JointState, JointTorqueCommand, ProcessKind, ProcessState, Publisher,
-    Subscriber, SubscriberOptions, TipWrench, WaitOutcome, monotonic_now_ns,
+    Channel, ControllerState, HeartTruth, JointState, JointTorqueCommand, ProcessKind,
+    ProcessState, Publisher, Subscriber, SubscriberOptions, TipWrench, WaitOutcome,
+    monotonic_now_ns,
 };
 use beatforce_sim::{AxisMetrics, Scenario, Simulation, tick_ns};
 use clap::Parser;
@@ -127,6 +128,10 @@ struct Ports {
     cf: Publisher<TipWrench>,
     js: Publisher<JointState>,
     jf: Subscriber<JointTorqueCommand>,
+    /// The controller's state, for a console scenario's task metrics.
+    state: Subscriber<ControllerState>,
+    /// The newest tick a controller state answered.
+    state_step: Option<u64>,
 }
 
 /// Publish instants of the recent ticks, to time late answers.
@@ -277,6 +282,34 @@ fn apply(
     }
 }
 
+/// Feeds every controller state that arrived to the task metrics (after a
+/// tick is applied: the controller publishes its state after its command).
+fn take_states(hw: &mut SimBackend<'_>, ports: &mut Ports, now_ns: u64) -> Result<()> {
+    while let Some(state) = ports.state.try_receive(now_ns)? {
+        hw.observe_controller(&state);
+        ports.state_step = Some(state.answers_step);
+    }
+    Ok(())
+}
+
+/// At the end of the run: the states of the last ticks, for up to 50 ms
+/// (`now_ns`: the clock states are checked against).
+fn take_last_states(
+    hw: &mut SimBackend<'_>,
+    ports: &mut Ports,
+    now_ns: impl Fn() -> u64,
+) -> Result<()> {
+    let Some(last) = hw.tick().checked_sub(1).map(|n| n as u64) else {
+        return Ok(());
+    };
+    let give_up = Instant::now() + Duration::from_millis(50);
+    while ports.state_step.is_none_or(|s| s < last) && Instant::now() < give_up {
+        ports.state.wait_until(give_up)?;
+        take_states(hw, ports, now_ns())?;
+    }
+    Ok(())
+}
+
 /// The lockstep loop: wait as long as needed (up to `tick_timeout_s`).
 fn run_lockstep(
     cfg: &DriverConfig,
@@ -328,7 +361,10 @@ fn run_lockstep(
         if !apply(hw, scenario, n, &Vector5::from(cmd.tau_nm), &mut out) {
             break;
         }
+        take_states(hw, ports, ns)?;
     }
+    let end_ns = tick_ns(scenario, hw.tick());
+    take_last_states(hw, ports, || end_ns)?;
     Ok(out)
 }
 
@@ -483,10 +519,12 @@ fn run_real_time(
         if !apply(hw, scenario, n, &tau, &mut out) {
             break;
         }
+        take_states(hw, ports, monotonic_now_ns())?;
         if cmd.is_some() {
             sleep_to_deadline(ports, next, n, timing)?;
         }
     }
+    take_last_states(hw, ports, monotonic_now_ns)?;
     out.deadline_misses = policy.misses();
     out.held_steps = policy.held_steps();
     out.disabled_at_step = policy.disabled_at();
@@ -525,6 +563,11 @@ fn run(cli: &Cli) -> Result<()> {
         js: session.publisher::<JointState>(Channel::D2m2MeasuredJs)?,
         jf: session
             .subscriber::<JointTorqueCommand>(Channel::D2m2ServoJf, SubscriberOptions::new())?,
+        state: session.subscriber::<ControllerState>(
+            Channel::ControllerOperatingState,
+            SubscriberOptions::new().buffer_size(64),
+        )?,
+        state_step: None,
     };
     beat.now(ProcessState::Running)?;
     let mut timing = Timing::new();
@@ -543,6 +586,7 @@ fn run(cli: &Cli) -> Result<()> {
     let out = result?;
 
     let metrics = hw.metrics();
+    let task = hw.task_metrics();
     let period = timing.period.summary();
     let latency = timing.latency.summary();
     tracing::info!(
@@ -561,7 +605,8 @@ fn run(cli: &Cli) -> Result<()> {
         .published(Channel::D2m2MeasuredCf, ports.cf.sent())
         .published(Channel::D2m2MeasuredJs, ports.js.sent())
         .published(beat.channel(), beat.sent())
-        .received(Channel::D2m2ServoJf, ports.jf.stats());
+        .received(Channel::D2m2ServoJf, ports.jf.stats())
+        .received(Channel::ControllerOperatingState, ports.state.stats());
     report.interrupted = out.interrupted;
     report.details = json!({
         "mode": mode,
@@ -581,6 +626,8 @@ fn run(cli: &Cli) -> Result<()> {
         "axes": axes_json(&metrics),
         "peak_force_n": metrics.iter().map(|a| a.peak_force_n).fold(0.0, f64::max),
         "stopped": out.stopped,
+        "contact": task.as_ref().map(|(c, _)| beatforce_app::contact_json(c)),
+        "controller_states_unmatched": task.map(|(_, u)| u),
     });
     report.print()
 }

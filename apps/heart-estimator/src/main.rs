@@ -122,6 +122,11 @@ fn wire_estimate(s_n: u64, est: &Estimate, bounds: &Bounds) -> Option<HeartEstim
         age_ns,
         est.converged,
         est.tracking_stale,
+    )
+    .with_heart_rate(
+        est.heart_rate_hz
+            .filter(|hz| (0.0..=beatforce_ipc::MAX_HEART_RATE_HZ).contains(hz))
+            .unwrap_or(0.0),
     );
     msg.check_content(bounds).is_ok().then_some(msg)
 }

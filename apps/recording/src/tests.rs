@@ -399,7 +399,8 @@ proptest! {
         round_trip(TrackerStatus { stamp: st, step: n, samples_sent: k, captured: n, dropped: u as u64 })?;
         round_trip(HeartEstimate {
             stamp: st, x_m: a3, xd_m_s: b3, xdd_m_s2: c3, position_std_m: x,
-            newest_measurement_age_ns: k, converged: b, tracking_stale: b ^ 1, _pad: [0; 6],
+            newest_measurement_age_ns: k, heart_rate_hz: x, converged: b, tracking_stale: b ^ 1,
+            _pad: [0; 6],
         })?;
         round_trip(HeartTruth { stamp: st, x_m: a3, xd_m_s: b3, xdd_m_s2: c3 })?;
         round_trip(ConsoleCommand {
@@ -407,7 +408,8 @@ proptest! {
             deadman: b ^ 3, clutch: b ^ 5, _pad: [0; 5],
         })?;
         round_trip(ControllerState {
-            stamp: st, desired_force_n: a3, measured_force_n: b3, fault_bits: u, mode: b, _pad: [0; 3],
+            stamp: st, answers_step: n, desired_force_n: a3, requested_force_n: c3,
+            measured_force_n: b3, setpoint_m: a3, fault_bits: u, mode: b, _pad: [0; 3],
         })?;
         round_trip(Heartbeat { stamp: st, pid: u, kind: b, state: b ^ 9, _pad: [0; 2] })?;
     }

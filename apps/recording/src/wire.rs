@@ -172,6 +172,7 @@ recorded!(HeartEstimate, heart_estimate, "Heart-motion estimate (heart/estimate)
     xdd_m_s2: [f64; 3] => "acceleration, m/s²",
     position_std_m: f64 => "position standard deviation, m",
     newest_measurement_age_ns: u64 => "age of the newest tracking measurement used, ns",
+    heart_rate_hz: f64 => "estimated heart rate, Hz (0: not modelled)",
     converged: u8 => "1 once the estimator has converged",
     tracking_stale: u8 => "1 if tracking is stale",
 }, fixed { _pad: [0; 6] });
@@ -191,8 +192,11 @@ recorded!(ConsoleCommand, console_command, "Surgeon console command (console/set
 }, fixed { _pad: [0; 5] });
 
 recorded!(ControllerState, controller_state, "Force controller state (controller/operating_state)", {
-    desired_force_n: [f64; 3] => "desired contact force, N",
+    answers_step: u64 => "driver tick this state answers",
+    desired_force_n: [f64; 3] => "desired contact force the law regulates to (rate limited), N",
+    requested_force_n: [f64; 3] => "desired contact force as requested, N",
     measured_force_n: [f64; 3] => "measured contact force, N",
+    setpoint_m: [f64; 3] => "console mode machine's effective tip setpoint, m",
     fault_bits: u32 => "fault bits",
     mode: u8 => "ControllerMode: 0 idle, 1 position, 2 force, 3 guard retract, 4 guard hold, 5 fault, 6 approach, 7 contact, 8 retract, 9 hold",
 }, fixed { _pad: [0; 3] });

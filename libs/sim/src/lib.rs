@@ -44,16 +44,18 @@
 //! ```
 
 pub mod console;
+pub mod contact_meter;
 pub mod heart_profile;
 pub mod plant;
 pub mod run;
 pub mod scenario;
 
+pub use contact_meter::{ContactMeter, ContactMetrics};
 pub use heart_profile::HeartProfile;
 pub use plant::{Contact, Plant, PlantState};
 pub use run::{
-    AxisMetrics, ContactMetrics, EstimatedHeart, RunOptions, RunResult, Sensed, SimError,
-    Simulation, TracePoint, World, build_controller, build_hybrid_controller, console_hybrid_input,
-    console_timeline, contact_origin_m, estimate_input, tick_ns, tick_time_s, tracking_emulation,
+    AxisMetrics, EstimatedHeart, RunOptions, RunResult, Sensed, SimError, Simulation, TracePoint,
+    World, build_controller, build_hybrid_controller, console_hybrid_input, console_timeline,
+    contact_origin_m, estimate_input, tick_ns, tick_time_s, tracking_emulation,
 };
 pub use scenario::{Console, Scenario, ScenarioError};

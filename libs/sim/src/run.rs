@@ -9,6 +9,7 @@
 //! this order).
 
 use crate::console::{ConsoleFrame, ConsoleInput, Timeline};
+use crate::contact_meter::{ContactMeter, ContactMetrics};
 use crate::heart_profile::HeartProfile;
 use crate::plant::{Contact, Plant, PlantState};
 use crate::scenario::{Scenario, axis_index};
@@ -18,9 +19,7 @@ use beatforce_control::{
     ControllerConfig, ControllerInput, ControllerState, ForceController, ForceGains, GuardSettings,
     HeartInput, LawSettings,
 };
-use beatforce_control::{
-    HybridConfig, HybridController, HybridInput, Mode, ModeConfig, PositionGains,
-};
+use beatforce_control::{HybridConfig, HybridController, HybridInput, ModeConfig, PositionGains};
 use beatforce_d2m2::{D2m2, D2m2Error, PostureGains, Vector3};
 use beatforce_estimate::{AnyEstimator, HeartEstimator};
 use beatforce_heart::{HeartMotion, HeartSample, Tracker, TrackerConfig};
@@ -46,42 +45,6 @@ pub enum SimError {
     /// The scenario's console script is missing or invalid.
     #[error("console: {0}")]
     Console(String),
-}
-
-/// The metrics of a console-driven run (the scenario's `[console]`), from
-/// the *true* contact force and tip, along the surface normal `n`.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct ContactMetrics {
-    /// RMS of true normal force − the surgeon's desired force over the ticks
-    /// in Contact, leaving out `settle_s` after each change of the desired
-    /// force and after the entry blend (`blend_s + settle_s` from entering
-    /// Contact), N.
-    pub normal_force_rms_n: f64,
-    /// RMS over the ticks in Contact of the tangential distance between the
-    /// tip relative to the true heart point and the surgeon's (re-indexed)
-    /// setpoint, mm.
-    pub tangential_tracking_rms_mm: f64,
-    /// Largest true normal force of the run, N.
-    pub peak_force_n: f64,
-    /// Largest |ΔF|/h of the true normal force between ticks, N/s.
-    pub peak_force_rate_n_s: f64,
-    /// Largest change of any joint torque command between ticks, N·m.
-    pub max_torque_step_nm: f64,
-    /// Ticks spent in Contact.
-    pub contact_ticks: usize,
-    /// Every mode the controller entered and when, s.
-    pub transitions: Vec<(f64, Mode)>,
-}
-
-struct ContactAccumulator {
-    force: Moments,
-    tangential_sq: f64,
-    tangential_count: usize,
-    last_force: Option<f64>,
-    last_tau: Option<beatforce_d2m2::Vector5>,
-    last_desired: f64,
-    excluded_until_s: f64,
-    metrics: ContactMetrics,
 }
 
 /// The heart motion the controller gets from an estimator instead of the
@@ -516,6 +479,21 @@ impl Simulation {
         &self.plant
     }
 
+    /// The meter of a console scenario's task metrics (`None` without a
+    /// `[console]` table): its control period, surface normal, the mode
+    /// machine's entry blend and the scenario's `settle_s`.
+    pub fn contact_meter(&self) -> Option<ContactMeter> {
+        let (hybrid, _) = self.console.as_ref()?;
+        let settle_s = self.scenario.console.as_ref().map_or(0.0, |c| c.settle_s);
+        let modes = hybrid.machine().config();
+        Some(ContactMeter::new(
+            self.scenario.control_period_s,
+            modes.normal_axis,
+            modes.blend_s,
+            settle_s,
+        ))
+    }
+
     /// The world of a run with the heart motion `heart` (the source, started
     /// and faded in as the scenario says; `None`: a still heart), at tick 0.
     pub fn world<'a>(&'a self, heart: Option<&'a dyn HeartMotion>) -> World<'a> {
@@ -566,15 +544,11 @@ impl Simulation {
         let mut world = self.world(heart);
         let steps = world.steps();
         let mut ctrl_state: ControllerState = self.controller.initial_state();
-        let settle_s = sc.console.as_ref().map_or(0.0, |c| c.settle_s);
-        let mut console = self.console.as_ref().map(|(hybrid, timeline)| {
-            (
-                hybrid,
-                timeline.clone(),
-                hybrid.initial_state(),
-                ContactAccumulator::new(),
-            )
-        });
+        let mut meter = self.contact_meter();
+        let mut console = self
+            .console
+            .as_ref()
+            .map(|(hybrid, timeline)| (hybrid, timeline.clone(), hybrid.initial_state()));
         let mut result = RunResult {
             law: sc.law().name(),
             axes: [AxisMetrics::default(); 3],
@@ -613,7 +587,7 @@ impl Simulation {
                 _ => truth_input,
             };
             let (tau_nm, model_fault, guard_tripped, desired) = match console.as_mut() {
-                Some((hybrid, timeline, state, acc)) => {
+                Some((hybrid, timeline, state)) => {
                     let frame = timeline.command(t);
                     let n = hybrid.machine().config().normal_axis;
                     let input = console_hybrid_input(
@@ -625,16 +599,18 @@ impl Simulation {
                         heart_input,
                     );
                     let out = hybrid.step(state, &input);
-                    acc.observe(
-                        t,
-                        h,
-                        n,
-                        &sensed,
-                        frame.desired_force_n[n],
-                        &out,
-                        hybrid.machine().config().blend_s,
-                        settle_s,
-                    );
+                    if let Some(acc) = meter.as_mut() {
+                        let f = sensed.contact.force_n[n];
+                        acc.observe_plant(f, &self.plant.robot().clamp_torque(&out.tau_nm));
+                        acc.observe_mode(
+                            t,
+                            out.modes.mode,
+                            frame.desired_force_n[n],
+                            f,
+                            (sensed.contact.tip_m - sensed.heart.position_m).into(),
+                            out.modes.setpoint_m,
+                        );
+                    }
                     (
                         out.tau_nm,
                         out.model_fault,
@@ -681,7 +657,7 @@ impl Simulation {
             }
         }
         result.axes = world.metrics();
-        result.contact = console.map(|(_, _, _, acc)| acc.finish());
+        result.contact = meter.map(ContactMeter::finish);
         Ok(result)
     }
 
@@ -727,79 +703,6 @@ impl Moments {
         } else {
             (self.sum_sq / self.count as f64).sqrt()
         }
-    }
-}
-
-impl ContactAccumulator {
-    fn new() -> Self {
-        Self {
-            force: Moments::default(),
-            tangential_sq: 0.0,
-            tangential_count: 0,
-            last_force: None,
-            last_tau: None,
-            last_desired: 0.0,
-            excluded_until_s: 0.0,
-            metrics: ContactMetrics::default(),
-        }
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn observe(
-        &mut self,
-        t: f64,
-        h: f64,
-        n: usize,
-        sensed: &Sensed,
-        desired_n: f64,
-        out: &beatforce_control::HybridOutput,
-        blend_s: f64,
-        settle_s: f64,
-    ) {
-        let m = &mut self.metrics;
-        let f = sensed.contact.force_n[n];
-        m.peak_force_n = m.peak_force_n.max(f);
-        if let Some(last) = self.last_force {
-            m.peak_force_rate_n_s = m.peak_force_rate_n_s.max((f - last).abs() / h);
-        }
-        self.last_force = Some(f);
-        if let Some(last) = self.last_tau {
-            m.max_torque_step_nm = m.max_torque_step_nm.max((out.tau_nm - last).amax());
-        }
-        self.last_tau = Some(out.tau_nm);
-        if out.modes.entered || m.transitions.is_empty() {
-            m.transitions.push((t, out.modes.mode));
-            if out.modes.mode == Mode::Contact {
-                self.excluded_until_s = self.excluded_until_s.max(t + blend_s + settle_s);
-            }
-        }
-        if desired_n != self.last_desired {
-            self.excluded_until_s = self.excluded_until_s.max(t + settle_s);
-            self.last_desired = desired_n;
-        }
-        if out.modes.mode == Mode::Contact {
-            m.contact_ticks += 1;
-            if t >= self.excluded_until_s {
-                self.force.add(f - desired_n);
-            }
-            let mut e2 = 0.0;
-            for i in (0..3).filter(|i| *i != n) {
-                let rel = sensed.contact.tip_m[i] - sensed.heart.position_m[i];
-                e2 += (rel - out.modes.setpoint_m[i]).powi(2);
-            }
-            self.tangential_sq += e2;
-            self.tangential_count += 1;
-        }
-    }
-
-    fn finish(mut self) -> ContactMetrics {
-        self.metrics.normal_force_rms_n = self.force.rms();
-        self.metrics.tangential_tracking_rms_mm = if self.tangential_count == 0 {
-            0.0
-        } else {
-            1e3 * (self.tangential_sq / self.tangential_count as f64).sqrt()
-        };
-        self.metrics
     }
 }
 
