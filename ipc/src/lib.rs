@@ -131,6 +131,6 @@ pub use messages::{
 pub use port::{Publisher, SendReport, Subscriber, WaitOutcome};
 pub use session::{
     CleanupReport, Delivery, MAX_PREFIX_LEN, MAX_ROOT_PATH_LEN, NodeInfo, NodeScan, NodeStatus,
-    Session, SessionConfig, SignalHandling, SubscriberOptions, iceoryx2_prefix,
-    remove_session_files, session_files, validate_prefix,
+    Session, SessionConfig, SignalHandling, SubscriberOptions, exposed_session_files,
+    iceoryx2_prefix, remove_session_files, restrict_session_files, session_files, validate_prefix,
 };

@@ -325,6 +325,10 @@ impl Session {
             .map_err(|e| SessionError::Node {
                 detail: format!("{e:?}"),
             })?;
+        // iceoryx2 0.10 makes the prefix's one `…global_mgmt` segment
+        // rw-rw-rw- (it is created with global access on purpose); nobody
+        // but the session's user may touch the session's files.
+        restrict_session_files(&cfg.prefix, cfg.root_path.as_deref())?;
         Ok(Self {
             node,
             config,
@@ -542,6 +546,60 @@ pub fn session_files(prefix: &str, root_path: Option<&std::path::Path>) -> Vec<P
     }
     found.sort();
     found
+}
+
+/// The files of a session prefix that group or others may read, write or
+/// execute (any of the mode bits `0o077`), with their modes; symbolic links
+/// under the prefix's names are listed too (the session never makes one).
+pub fn exposed_session_files(
+    prefix: &str,
+    root_path: Option<&std::path::Path>,
+) -> Vec<(PathBuf, u32)> {
+    use std::os::unix::fs::PermissionsExt;
+    session_files(prefix, root_path)
+        .into_iter()
+        .filter_map(|p| {
+            let m = std::fs::symlink_metadata(&p).ok()?;
+            let mode = m.permissions().mode() & 0o7777;
+            (m.file_type().is_symlink() || mode & 0o077 != 0).then_some((p, mode))
+        })
+        .collect()
+}
+
+/// Takes every group and other permission bit off the files of a session
+/// prefix (symbolic links are left alone and reported by
+/// [`exposed_session_files`]); returns how many it changed. Every
+/// [`Session::open`] calls it once its node exists, so the world-writable
+/// `…global_mgmt` segment iceoryx2 0.10 creates for a prefix is owner-only
+/// from the first process's open on (a window of microseconds after its
+/// creation remains; the segment holds only a node counter, no channel
+/// data, and every channel's own files are owner-only from creation).
+pub fn restrict_session_files(
+    prefix: &str,
+    root_path: Option<&std::path::Path>,
+) -> Result<usize, SessionError> {
+    use std::os::unix::fs::PermissionsExt;
+    let mut changed = 0;
+    for p in session_files(prefix, root_path) {
+        let Ok(m) = std::fs::symlink_metadata(&p) else {
+            continue; // removed meanwhile
+        };
+        let mode = m.permissions().mode() & 0o7777;
+        if m.file_type().is_symlink() || mode & 0o077 == 0 {
+            continue;
+        }
+        match std::fs::set_permissions(&p, std::fs::Permissions::from_mode(mode & 0o7700)) {
+            Ok(()) => changed += 1,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => {
+                return Err(SessionError::Permissions {
+                    path: p.display().to_string(),
+                    detail: e.to_string(),
+                });
+            }
+        }
+    }
+    Ok(changed)
 }
 
 /// Removes what [`session_files`] lists — among them the one persistent

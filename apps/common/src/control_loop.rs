@@ -372,6 +372,7 @@ impl ControlLoop {
         let h = self.scenario.control_period_s;
         let mut faults = 0u32;
         let mut heart_stale = false;
+        let mut heart_lost = false;
 
         let estimate = inputs
             .estimate
@@ -408,13 +409,19 @@ impl ControlLoop {
                     }
                 } else {
                     faults |= fault::HEART_ESTIMATE;
+                    heart_lost = true;
                 }
                 self.gate.step(usable, &self.last_raw, h, self.blend_s)
             }
         };
 
         if self.hybrid.is_some() {
-            return self.step_hybrid(inputs, heart, heart_stale, estimate, console, faults);
+            let heart_feed = HeartFeedState {
+                input: heart,
+                stale: heart_stale,
+                lost: heart_lost,
+            };
+            return self.step_hybrid(inputs, heart_feed, estimate, console, faults);
         }
 
         let desired_n = match self.desired {
@@ -464,8 +471,7 @@ impl ControlLoop {
     fn step_hybrid(
         &mut self,
         inputs: &TickInputs<'_>,
-        heart: HeartInput,
-        heart_stale: bool,
+        heart: HeartFeedState,
         estimate: Option<&HeartEstimate>,
         console: Option<&ConsoleCommand>,
         mut faults: u32,
@@ -498,10 +504,11 @@ impl ControlLoop {
             Vector5::from(js.q_rad),
             Vector5::from(js.qd_rad_s),
             Vector3::from(inputs.cf.force_n),
-            heart,
+            heart.input,
         );
         input.console_stale = console_stale;
-        input.input_stale = heart_stale;
+        input.input_stale = heart.stale;
+        input.heart_lost = heart.lost;
         let out = hy.controller.step(&mut hy.state, &input);
         let guard_holding = hy.state.guard.hold_at_m.iter().all(Option::is_some);
         let (tau, mode) = self.tally.close(
@@ -521,6 +528,16 @@ impl ControlLoop {
             now_ns, inputs, tau, mode, desired_n, task, faults, estimate, console,
         )
     }
+}
+
+/// The heart-motion input of a tick on the console path: the (gated)
+/// motion, whether a truth feed is missing (`stale`: the machine holds), and
+/// whether an estimate feed is unusable (`lost`: the machine retracts).
+#[derive(Clone, Copy, Debug)]
+struct HeartFeedState {
+    input: HeartInput,
+    stale: bool,
+    lost: bool,
 }
 
 /// What the loop counts across ticks, and the post-step rule both paths

@@ -34,7 +34,7 @@ impl Default for DriverConfig {
         Self {
             startup_timeout_s: t.startup_timeout_s,
             tick_timeout_s: t.tick_timeout_s,
-            command_timeout_s: 0.1,
+            command_timeout_s: 0.03,
             hold_after_missed: 3,
             hold_damping_nm_s_per_rad: 0.2,
         }

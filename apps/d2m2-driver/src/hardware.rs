@@ -29,7 +29,9 @@ impl std::error::Error for HardwareError {}
 pub trait HardwareInterface {
     /// Powers the amplifiers; torques written before are ignored.
     fn enable(&mut self) -> Result<(), HardwareError>;
-    /// Zero torque, amplifiers off.
+    /// Zero torque, amplifiers off, power-off brakes engaged (a direct-drive
+    /// arm without its amplifiers would otherwise fall onto the tissue
+    /// under its own weight).
     fn disable(&mut self);
     /// Emergency stop: zero torque at once, and from then on until restart.
     fn estop(&mut self);
@@ -48,7 +50,12 @@ pub trait HardwareInterface {
 
 /// The simulated D2M2: the plant, the force sensor and the heart's ground
 /// truth of a scenario ([`beatforce_sim::World`]); a write advances the
-/// plant over one control period.
+/// plant over one control period. Disabled (or emergency-stopped), the
+/// amplifiers are off and the simulated power-off brakes hold every joint
+/// (`World::apply_braked`: the joints stop within the period and never
+/// slip, an idealisation); the heart keeps moving under the still tool, so
+/// the contact force then varies by the tissue's response to the heart's
+/// excursion only.
 pub struct SimBackend<'a> {
     world: World<'a>,
     sensed: Option<Sensed>,
@@ -192,11 +199,8 @@ impl HardwareInterface for SimBackend<'_> {
         // The cycle is sensed exactly once, even if nobody read it.
         let s = self.latch();
         self.sensed = None;
-        let tau = if self.enabled {
-            *tau_nm
-        } else {
-            Vector5::zeros()
-        };
+        let enabled = self.enabled && !self.estopped;
+        let tau = if enabled { *tau_nm } else { Vector5::zeros() };
         if let Some(task) = self.task.as_mut() {
             let axis = task.meter.normal_axis();
             let f = s.contact.force_n[axis];
@@ -209,8 +213,13 @@ impl HardwareInterface for SimBackend<'_> {
                 (s.contact.tip_m - s.heart.position_m).into(),
             ));
         }
-        self.world
-            .apply(&tau)
-            .map_err(|e| HardwareError::Fault(e.to_string()))
+        if enabled {
+            self.world
+                .apply(&tau)
+                .map_err(|e| HardwareError::Fault(e.to_string()))
+        } else {
+            self.world.apply_braked();
+            Ok(())
+        }
     }
 }

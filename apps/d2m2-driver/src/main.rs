@@ -47,13 +47,13 @@
 //!   encoders): the arm neither sags onto the tissue under its own weight
 //!   nor drives into it. Measured on the console-contact session with the
 //!   controller frozen (SIGSTOP) for 70 ms during 2 N contact: peak force
-//!   12.2 N with a zero-torque hold, 2.07 N with this one. (A freeze longer
-//!   than `command_timeout_s` still disables the robot: zero torque, and
-//!   the simulated arm falls onto the tissue — see the issue notes.)
-//! * No usable command for `command_timeout_s` (default 0.1 s): the robot
-//!   is **disabled** (zero torque, amplifiers off) for the rest of the
-//!   session; the driver keeps its clock running to the end, reports
-//!   `disabled_at_step`, and beats `Degraded` (also while holding).
+//!   12.2 N with a zero-torque hold, 2.07 N with this one.
+//! * No usable command for `command_timeout_s` (default 30 ms, the da
+//!   Vinci Research Kit's watchdog): the robot is **disabled** (zero torque,
+//!   amplifiers off, power-off brakes engaged: the simulated backend locks
+//!   every joint, see `hardware.rs`) for the rest of the session; the
+//!   driver keeps its clock running to the end, reports `disabled_at_step`,
+//!   and beats `Degraded` (also while holding).
 //! * A command for an old tick (a late answer) is counted and ignored; a
 //!   command for a future tick is an error (emergency stop, exit 2).
 //!   If the controller leaves, its commands stop: hold, then disable.
@@ -445,8 +445,8 @@ fn run_real_time(
         let (q, qd) = match sense_and_publish(hw, ports, n, stamp_ns, timing) {
             Ok(state) => state,
             Err(e) if policy.disabled_at().is_some() => {
-                // Disabled, the simulated arm falls until its state leaves
-                // the channel's bounds (the plant has no joint stops): end.
+                // Disabled (brakes on), the joint state cannot leave the
+                // channel's bounds; if it ever does, end: the plant failed.
                 hw.estop();
                 let t = beatforce_sim::tick_time_s(scenario, n as usize);
                 tracing::warn!("stopped at t = {t:.4} s while disabled: {e:#}");

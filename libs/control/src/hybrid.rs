@@ -124,6 +124,9 @@ pub struct HybridInput {
     pub console_stale: bool,
     /// Another input is stale.
     pub input_stale: bool,
+    /// The heart-motion feed-forward is unusable (see
+    /// `ModeInputs::heart_lost`).
+    pub heart_lost: bool,
 }
 
 /// One tick's outputs.
@@ -203,6 +206,7 @@ impl HybridController {
             heart_velocity_m_s: d.velocity_m_s.into(),
             console_stale: input.console_stale,
             input_stale: input.input_stale,
+            heart_lost: input.heart_lost,
             ..Default::default()
         };
         let os = match self.inner.robot().operational_space(q, qd) {

@@ -19,8 +19,11 @@
 //!
 //! Checked on every tick before the request, in this order: a fault or a
 //! tripped guard → Fault; deadman released or the console stale → Hold;
-//! the filtered normal force above `force_limit_n` (Approach, Contact) →
-//! Retract. So **Contact is entered only from Approach**, and **every path
+//! the filtered normal force above `force_limit_n`, or the heart motion
+//! lost (`heart_lost`: the estimate is unusable), in Approach or Contact →
+//! Retract — a *safety retract*, after which no new approach starts until
+//! the request leaves `Force` and comes back (no automatic re-engagement);
+//! Free does not start an approach while the heart motion is lost. So **Contact is entered only from Approach**, and **every path
 //! out of Contact goes through Retract, Hold or Fault** (the proptests below).
 //!
 //! ## Blends
@@ -272,6 +275,10 @@ pub struct ModeInputs {
     pub console_stale: bool,
     /// Another input (sensor, heart estimate) is stale.
     pub input_stale: bool,
+    /// The heart-motion feed-forward is unusable (the estimate is stale,
+    /// not converged, or its tracking stopped): Approach and Contact
+    /// retract, Free does not start an approach.
+    pub heart_lost: bool,
     /// The force guard has tripped.
     pub guard_tripped: bool,
     /// Any other fault (model, driver).
@@ -308,6 +315,9 @@ pub struct ModeState {
     pub clutch_engaged: bool,
     /// Time in the current mode, s.
     pub time_in_mode_s: f64,
+    /// A safety retract (force limit, heart motion lost) happened: no new
+    /// approach until the request leaves `Force` and comes back.
+    pub rearm_required: bool,
 }
 
 /// One tick's outputs.
@@ -410,6 +420,9 @@ impl ModeMachine {
         }
 
         // Transitions: safety first, then the request.
+        if inp.request != ModeRequest::Force {
+            st.rearm_required = false;
+        }
         let old = st.mode;
         let ready = inp.deadman && !inp.console_stale && !inp.input_stale;
         let mut next = old;
@@ -423,13 +436,18 @@ impl ModeMachine {
             }
         } else if !ready {
             next = Mode::Hold;
-        } else if matches!(old, Mode::Approach | Mode::Contact) && f > c.force_limit_n {
+        } else if matches!(old, Mode::Approach | Mode::Contact)
+            && (f > c.force_limit_n || inp.heart_lost)
+        {
             next = Mode::Retract;
+            st.rearm_required = true;
         } else {
             next = match (old, inp.request) {
                 (_, ModeRequest::Idle) => Mode::Hold,
                 (Mode::Hold, ModeRequest::Position) => Mode::Free,
-                (Mode::Free, ModeRequest::Force) => Mode::Approach,
+                (Mode::Free, ModeRequest::Force) if !inp.heart_lost && !st.rearm_required => {
+                    Mode::Approach
+                }
                 (Mode::Approach, ModeRequest::Position) => Mode::Free,
                 (Mode::Approach, _) if st.above_threshold_s >= c.contact_debounce_s => {
                     Mode::Contact
@@ -630,6 +648,97 @@ mod tests {
         );
     }
 
+    /// Runs `ticks` ticks of `inp`; the modes entered, in order.
+    fn run(m: &ModeMachine, st: &mut ModeState, inp: ModeInputs, ticks: usize) -> Vec<Mode> {
+        let mut entered = vec![];
+        for _ in 0..ticks {
+            let out = m.step(st, &inp, H);
+            if out.entered {
+                entered.push(out.mode);
+            }
+        }
+        entered
+    }
+
+    fn in_contact(m: &ModeMachine) -> ModeState {
+        let mut st = m.initial_state();
+        run(m, &mut st, ready(ModeRequest::Position, 0.0), 10);
+        run(m, &mut st, ready(ModeRequest::Force, 1.0), 300);
+        assert_eq!(st.mode, Mode::Contact);
+        st
+    }
+
+    #[test]
+    fn heart_motion_lost_in_contact_retracts_and_does_not_reapproach_by_itself() {
+        let m = machine();
+        let mut st = in_contact(&m);
+        let lost = ModeInputs {
+            heart_lost: true,
+            ..ready(ModeRequest::Force, 1.0)
+        };
+        assert_eq!(run(&m, &mut st, lost, 1), [Mode::Retract]);
+        // Off the tissue, the heart motion back, the request still Force:
+        // Retract ends in Free and stays there (a safety retract needs a new
+        // request).
+        assert_eq!(
+            run(&m, &mut st, ready(ModeRequest::Force, 0.0), 5000),
+            [Mode::Free]
+        );
+        // The surgeon asks again: Position, then Force.
+        run(&m, &mut st, ready(ModeRequest::Position, 0.0), 1);
+        assert_eq!(
+            run(&m, &mut st, ready(ModeRequest::Force, 0.0), 1),
+            [Mode::Approach]
+        );
+    }
+
+    #[test]
+    fn no_approach_while_the_heart_motion_is_lost() {
+        let m = machine();
+        let mut st = m.initial_state();
+        run(&m, &mut st, ready(ModeRequest::Position, 0.0), 10);
+        let lost = ModeInputs {
+            heart_lost: true,
+            ..ready(ModeRequest::Force, 0.0)
+        };
+        assert!(run(&m, &mut st, lost, 500).is_empty());
+        assert_eq!(st.mode, Mode::Free);
+        // Once it is back, the (unchanged) request starts the approach: no
+        // safety retract happened.
+        assert_eq!(
+            run(&m, &mut st, ready(ModeRequest::Force, 0.0), 1),
+            [Mode::Approach]
+        );
+    }
+
+    #[test]
+    fn heart_motion_lost_in_approach_retracts() {
+        let m = machine();
+        let mut st = m.initial_state();
+        run(&m, &mut st, ready(ModeRequest::Position, 0.0), 10);
+        run(&m, &mut st, ready(ModeRequest::Force, 0.0), 10);
+        assert_eq!(st.mode, Mode::Approach);
+        let lost = ModeInputs {
+            heart_lost: true,
+            ..ready(ModeRequest::Force, 0.0)
+        };
+        assert_eq!(run(&m, &mut st, lost, 1), [Mode::Retract]);
+    }
+
+    #[test]
+    fn the_force_limit_retract_needs_a_new_request_too() {
+        let m = machine();
+        let mut st = in_contact(&m);
+        assert_eq!(
+            run(&m, &mut st, ready(ModeRequest::Force, 11.0), 300),
+            [Mode::Retract]
+        );
+        assert_eq!(
+            run(&m, &mut st, ready(ModeRequest::Force, 0.0), 5000),
+            [Mode::Free]
+        );
+    }
+
     #[test]
     fn the_desired_force_is_rate_limited_from_the_contact_force() {
         let m = machine();
@@ -706,15 +815,17 @@ mod tests {
             -0.02..0.02f64,
             0.0..6.0f64,
             1usize..400,
+            prop::bool::weighted(0.05),
         )
             .prop_map(
-                |(request, deadman, clutch, stale, guard, fault, force, z, fd, ticks)| {
+                |(request, deadman, clutch, stale, guard, fault, force, z, fd, ticks, lost)| {
                     (
                         ModeInputs {
                             request,
                             deadman,
                             clutch,
                             console_stale: stale,
+                            heart_lost: lost,
                             guard_tripped: guard,
                             fault,
                             measured_force_n: force,

@@ -148,6 +148,7 @@ fn hybrid_step_allocates_nothing_through_every_mode() {
                     desired_force_n: 2.0,
                     console_stale: false,
                     input_stale: false,
+                    heart_lost: false,
                 },
             );
             let k = match out.modes.mode {

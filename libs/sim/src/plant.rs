@@ -212,4 +212,27 @@ impl Plant {
         }
         Ok(())
     }
+
+    /// Advances `state` over one control period with every joint held by
+    /// its power-off brake (the robot disabled): the joints do not move
+    /// (`q` kept, `q̇ = 0`), the heart moves under the still tool, and the
+    /// tissue's state follows the deformation that motion imposes. An
+    /// idealisation of spring-applied brakes that hold within one period and
+    /// never slip (see `d2m2-driver`'s hardware docs).
+    pub fn advance_braked(&self, state: &mut PlantState, heart: &dyn HeartMotion) {
+        let h = self.sub_period_s;
+        state.qd_rad_s = Vector5::zeros();
+        for _ in 0..self.substeps {
+            let c = self.contact(&state.q_rad, &state.qd_rad_s, &heart.sample(state.t_s), &state.tissue);
+            for i in 0..3 {
+                if c.touching[i] {
+                    let d = Deformation::new(c.deformation_m[i], c.deformation_rate_m_s[i]);
+                    self.tissue[i].advance(&mut state.tissue[i], d);
+                } else {
+                    state.tissue[i] *= self.free_decay[i];
+                }
+            }
+            state.t_s += h;
+        }
+    }
 }

@@ -235,6 +235,7 @@ pub fn console_hybrid_input(
         desired_force_n: frame.desired_force_n[n],
         console_stale: false,
         input_stale: false,
+        heart_lost: false,
     }
 }
 
@@ -414,6 +415,13 @@ impl<'a> World<'a> {
             .advance(&mut self.state, tau_nm, &self.profile)
     }
 
+    /// Ends the tick sensed last with every joint braked (the robot
+    /// disabled): see [`Plant::advance_braked`].
+    pub fn apply_braked(&mut self) {
+        self.n += 1;
+        self.sim.plant.advance_braked(&mut self.state, &self.profile);
+    }
+
     /// The per-axis metrics of the ticks sensed so far.
     pub fn metrics(&self) -> [AxisMetrics; 3] {
         self.acc.map(|a| AxisMetrics {
@@ -572,6 +580,7 @@ impl Simulation {
                 velocity_m_s: heart_now.velocity_m_s,
                 acceleration_m_s2: heart_now.acceleration_m_s2,
             };
+            let mut heart_lost = false;
             let heart_input = match (estimated, tracker.as_mut(), est_state.as_mut()) {
                 (Some(e), Some(tracker), Some(state)) => {
                     while let Some(sample) = tracker.poll(t) {
@@ -582,6 +591,7 @@ impl Simulation {
                     if usable && result.estimate_usable_at_s.is_none() {
                         result.estimate_usable_at_s = Some(t);
                     }
+                    heart_lost = !usable;
                     gate.step(usable, &raw, h, e.blend_s)
                 }
                 _ => truth_input,
@@ -590,7 +600,7 @@ impl Simulation {
                 Some((hybrid, timeline, state)) => {
                     let frame = timeline.command(t);
                     let n = hybrid.machine().config().normal_axis;
-                    let input = console_hybrid_input(
+                    let mut input = console_hybrid_input(
                         hybrid,
                         &frame,
                         sensed.q_rad,
@@ -598,6 +608,7 @@ impl Simulation {
                         measured,
                         heart_input,
                     );
+                    input.heart_lost = heart_lost;
                     let out = hybrid.step(state, &input);
                     if let Some(acc) = meter.as_mut() {
                         let f = sensed.contact.force_n[n];

@@ -37,6 +37,7 @@ fn free_mode_tracks_a_setpoint_step() {
                 desired_force_n: 0.0,
                 console_stale: false,
                 input_stale: false,
+                heart_lost: false,
             },
         );
         assert_eq!(out.modes.mode, Mode::Free, "tick {n}");
