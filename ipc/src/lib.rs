@@ -104,6 +104,7 @@
 
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod bounds;
 pub mod channel;
 mod clock;

@@ -112,7 +112,9 @@ fn every_file_of_a_live_session_is_owner_only() {
     assert!(sub.try_receive(T0).expect("rx").is_some());
     let files = beatforce_ipc::session_files(&inst.prefix, None);
     assert!(
-        files.iter().any(|p| p.to_string_lossy().ends_with("global_mgmt")),
+        files
+            .iter()
+            .any(|p| p.to_string_lossy().ends_with("global_mgmt")),
         "{files:?}"
     );
     let exposed = beatforce_ipc::exposed_session_files(&inst.prefix, None);

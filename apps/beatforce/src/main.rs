@@ -5,6 +5,10 @@
 //! exactly one JSON object. Every failure is one line on stderr and exit
 //! status 2; nothing partial is written to stdout.
 
+mod bench_cmd;
+mod bench_ipc;
+mod bench_loop;
+mod faults_cmd;
 mod heart_cmd;
 mod heart_estimate_cmd;
 mod identify_cmd;
@@ -14,6 +18,7 @@ mod replay_cmd;
 mod session_cmd;
 mod simulate_cmd;
 mod stability_cmd;
+mod sweep_cmd;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -53,6 +58,19 @@ enum Command {
     /// Re-run a recorded session's control step on its recorded inputs and
     /// compare the torques with the recorded ones (bitwise).
     Replay(replay_cmd::Args),
+    /// Fault injection on real sessions: kill, freeze or impersonate each
+    /// process in turn, overload the CPU, and check that the safety limits
+    /// held (true force, reaction time, lost samples, files).
+    Faults(faults_cmd::Args),
+    /// Performance measurements (docs/PERFORMANCE.md): message latency
+    /// between processes over iceoryx2, Unix domain sockets and UDP; the
+    /// real-time session's control loop.
+    #[command(subcommand)]
+    Bench(bench_cmd::Command),
+    /// Monte-Carlo robustness study: thousands of runs of a scenario over
+    /// tissue, model mismatch, noise, latency and heart motions, in
+    /// parallel, resumable, to CSV and a heat map.
+    Sweep(sweep_cmd::Args),
 }
 
 fn main() -> ExitCode {
@@ -75,6 +93,9 @@ fn main() -> ExitCode {
         Command::Heart(cmd) => heart_cmd::run(cmd),
         Command::Replay(args) => replay_cmd::run(args),
         Command::Session(args) => session_cmd::run(args),
+        Command::Faults(args) => faults_cmd::run(args),
+        Command::Bench(cmd) => bench_cmd::run(cmd),
+        Command::Sweep(args) => sweep_cmd::run(args),
     };
     beatforce_app::finish("beatforce", result)
 }

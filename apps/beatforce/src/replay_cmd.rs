@@ -40,6 +40,11 @@ pub struct Args {
     /// Print exactly one JSON object.
     #[arg(long)]
     json: bool,
+    /// Read an unfinished or damaged recording (e.g. the FILE.mcap.partial
+    /// of a killed recorder) up to its last complete chunk instead of
+    /// refusing it; what was kept and dropped goes to stderr as one line.
+    #[arg(long)]
+    recover: bool,
 }
 
 /// What a replay found.
@@ -190,7 +195,22 @@ fn scenario_of(rec: &Recording, law: &str) -> Result<Scenario> {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let rec = Recording::read(&args.file)?;
+    let rec = if args.recover {
+        let (rec, r) = Recording::read_recovered(&args.file)?;
+        eprintln!(
+            "{}: recovered {} messages in {} chunks, {} bytes read, {} discarded{}",
+            args.file.display(),
+            r.messages_read,
+            r.chunks_read,
+            r.bytes_read,
+            r.bytes_discarded,
+            r.reason
+                .map_or(" (complete)".to_owned(), |why| format!(" ({why})"))
+        );
+        rec
+    } else {
+        Recording::read(&args.file)?
+    };
     let law = args.controller.as_ref().unwrap_or(&rec.meta.controller);
     if LawKind::from_name(law).is_none() {
         bail!("--controller {law}: unknown (kb-dob, paper, paper-eq11, elastic, pi)");
@@ -481,6 +501,7 @@ mod tests {
             file: path.clone(),
             controller: controller.map(str::to_owned),
             json: true,
+            recover: false,
         };
         run(args(None)).unwrap();
         run(args(Some("pi"))).unwrap();
@@ -490,6 +511,12 @@ mod tests {
         std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
         let e = beatforce_app::one_line(&run(args(None)).unwrap_err());
         assert!(e.contains(&path.display().to_string()), "{e}");
+        // --recover reads what the cut left.
+        run(Args {
+            recover: true,
+            ..args(None)
+        })
+        .unwrap();
         let _ = std::fs::remove_file(&path);
     }
 }

@@ -10,8 +10,22 @@
 //! (SIGINT) and finishes its file. Ctrl-C (or SIGTERM) of the session stops
 //! the driver first and then the others the same way. Children run in their
 //! own process group, so a terminal's Ctrl-C reaches only this supervisor,
-//! which orders the shutdown. Any process that dies early fails the session
-//! (exit 2), after every other process has been stopped.
+//! which orders the shutdown.
+//!
+//! A process that dies during the session: one named in `[supervisor]
+//! restart` (the heart estimator, the tracker, the scripted console) is
+//! started again, up to `max_restarts` times, and rejoins on the driver's
+//! next tick without a restart of the others (the estimator re-converges;
+//! meanwhile the controller has lost the heart motion and retracts). A dead
+//! force controller or recorder does not stop the session either: the driver holds,
+//! then disables the robot (see d2m2-driver), and runs its clock to the end;
+//! the recorder's file stays `.partial`. No death ends the session: every
+//! input's loss has its defined reaction in the controller (console lost:
+//! Hold; heart motion lost: Retract) and only the driver's end ends it.
+//! Whenever processes ran, the summary is printed (JSON: `failed`, `error`,
+//! per process `exit_code`, `killed_by_signal`, `restarted`); the exit
+//! status is 0 if every process (or its restarted instance) ended cleanly,
+//! 1 if the session ran but a process failed, 2 if it could not start.
 //!
 //! Afterwards the session prefix's iceoryx2 files are removed (iceoryx2
 //! keeps one segment per prefix by design) and checked to be gone.
@@ -75,6 +89,10 @@ pub struct Args {
     /// Print exactly one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Restart no process that dies (overrides the file's
+    /// `[supervisor] restart`).
+    #[arg(long)]
+    pub no_restart: bool,
     /// The console: `script` (the session file's `console_script`,
     /// unattended) or `keyboard` (interactive, in this terminal).
     #[arg(long, default_value = "script", value_name = "script|keyboard")]
@@ -112,7 +130,24 @@ struct TrackingFile {
 struct SupervisorFile {
     startup_timeout_s: f64,
     shutdown_timeout_s: f64,
+    /// Processes restarted when they die during the session (by binary
+    /// name); default none.
+    #[serde(default)]
+    restart: Vec<String>,
+    /// Restarts per process, at most; default 3.
+    #[serde(default = "default_max_restarts")]
+    max_restarts: u32,
 }
+
+fn default_max_restarts() -> u32 {
+    3
+}
+
+/// The processes the supervisor may restart: the ones the others survive
+/// without (the driver holds and disables without a controller, so
+/// restarting the controller could not bring the robot back; a new
+/// recorder would need a new file).
+const RESTARTABLE: [&str; 3] = ["heart-estimator", "davinci-tracker", "console"];
 
 impl SessionFile {
     fn parse(text: &str, file: &str) -> Result<Self> {
@@ -132,6 +167,20 @@ impl SessionFile {
             0.0,
             600.0,
         )?;
+        for name in &s.supervisor.restart {
+            if !RESTARTABLE.contains(&name.as_str()) {
+                bail!(
+                    "{file}: supervisor.restart: {name:?}: allowed {}",
+                    RESTARTABLE.join(", ")
+                );
+            }
+        }
+        if s.supervisor.max_restarts > 100 {
+            bail!(
+                "{file}: supervisor.max_restarts = {} is out of range [0, 100]",
+                s.supervisor.max_restarts
+            );
+        }
         if !["estimate", "truth", "none"].contains(&s.heart_input.as_str()) {
             bail!(
                 "{file}: heart_input = {:?}: allowed estimate, truth, none",
@@ -165,6 +214,13 @@ struct Proc {
     report_file: Option<PathBuf>,
     /// Set when the supervisor had to SIGKILL it.
     killed: bool,
+    /// It died and a new instance replaced it.
+    replaced: bool,
+    /// CPU time used (user + system), s: read from /proc just before each
+    /// reaping attempt, so the last reading is the exited process's total.
+    cpu_s: Option<f64>,
+    /// Its death (without a restart) was logged.
+    reported_death: bool,
 }
 
 impl Proc {
@@ -176,6 +232,7 @@ impl Proc {
         let Some(child) = self.child.as_mut() else {
             return Ok(true);
         };
+        self.cpu_s = cpu_seconds(self.pid).or(self.cpu_s);
         match child
             .try_wait()
             .with_context(|| format!("wait for {}", self.name))?
@@ -247,6 +304,9 @@ fn binary(name: &str) -> Result<PathBuf> {
 
 pub fn run(args: Args) -> Result<()> {
     let mut cfg = SessionFile::load(&args.config)?;
+    if args.no_restart {
+        cfg.supervisor.restart.clear();
+    }
     if let Some(d) = args.duration {
         if !(d.is_finite() && d > 0.0 && d <= 3600.0) {
             bail!("--duration {d}: out of range (0, 3600]");
@@ -427,11 +487,16 @@ pub fn run(args: Args) -> Result<()> {
     let wall_s = started.elapsed().as_secs_f64();
     let failures = beatforce_ipc::remove_session_files(&prefix, None);
     let leftovers = beatforce_ipc::session_files(&prefix, None);
-    outcome?;
+    let outcome = match outcome {
+        Err(e) if procs.is_empty() => return Err(e), // nothing ran: one line
+        other => other,
+    };
 
+    // Failed: exited with an error or killed, and not replaced by a
+    // restarted instance.
     let failed: Vec<&str> = procs
         .iter()
-        .filter(|p| p.failed())
+        .filter(|p| p.failed() && !p.replaced)
         .map(|p| p.name)
         .collect();
     let summary = summarize(
@@ -441,10 +506,13 @@ pub fn run(args: Args) -> Result<()> {
         args.lockstep,
         stop.load(Ordering::SeqCst),
     );
+    let error = outcome.as_ref().err().map(beatforce_app::one_line);
     let summary = match summary {
         Value::Object(mut m) => {
             m.insert("wall_s".into(), json!(wall_s));
             m.insert("iceoryx2_leftovers".into(), json!(leftovers.len()));
+            m.insert("failed".into(), json!(failed));
+            m.insert("error".into(), json!(error));
             Value::Object(m)
         }
         v => v,
@@ -452,13 +520,21 @@ pub fn run(args: Args) -> Result<()> {
     if !failures.is_empty() {
         tracing::warn!(?failures, "could not remove some session files");
     }
-    if !failed.is_empty() {
-        bail!("session failed: {} exited with an error", failed.join(", "));
-    }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         print_text(&summary);
+    }
+    // The session ran: its summary is out; a failure is exit status 1.
+    if let Some(e) = error {
+        return Err(beatforce_app::Failed::new(1, format!("session failed: {e}")).into());
+    }
+    if !failed.is_empty() {
+        return Err(beatforce_app::Failed::new(
+            1,
+            format!("session failed: {} exited with an error", failed.join(", ")),
+        )
+        .into());
     }
     Ok(())
 }
@@ -520,6 +596,7 @@ fn supervise(
 ) -> Result<()> {
     let session = beatforce_app::open_session(prefix, "supervisor", args.lockstep)?;
     let startup = Duration::from_secs_f64(cfg.supervisor.startup_timeout_s);
+    let mut restarts_done: Vec<&'static str> = Vec::new();
     for ((name, kind, flags), bin) in plan.iter().zip(binaries) {
         if stop.load(Ordering::SeqCst) {
             return Ok(());
@@ -528,60 +605,7 @@ fn supervise(
             Channel::Heartbeat(*kind),
             SubscriberOptions::new().buffer_size(16),
         )?;
-        let mut cmd = Command::new(bin);
-        cmd.args(flags);
-        let interactive = *kind == ProcessKind::Console && keyboard.is_some();
-        match keyboard {
-            Some((_, quiet)) if interactive => {
-                // The terminal, and the foreground process group.
-                cmd.stdin(Stdio::inherit())
-                    .stdout(Stdio::inherit())
-                    .stderr(Stdio::from(quiet.original.try_clone()?));
-            }
-            Some((_, quiet)) => {
-                cmd.stdin(Stdio::null())
-                    .stdout(Stdio::piped())
-                    .stderr(Stdio::from(quiet.log.try_clone()?));
-                std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
-            }
-            None => {
-                cmd.stdin(Stdio::null())
-                    .stdout(Stdio::piped())
-                    .stderr(Stdio::inherit());
-                std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
-            }
-        }
-        if std::env::var_os("RUST_LOG").is_none() {
-            cmd.env("RUST_LOG", "warn");
-        }
-        let child = cmd
-            .spawn()
-            .with_context(|| format!("cannot start {}", bin.display()))?;
-        let pid = child.id();
-        if !matches!(kind, ProcessKind::D2m2Driver | ProcessKind::ForceController) {
-            // The servo loop (driver ⇄ controller) comes first on the two
-            // cores: everything else runs at a lower priority (nice 10, no
-            // real-time scheduling). Best effort: a refusal only logs.
-            // SAFETY: setpriority(2) on a pid we just spawned; no memory.
-            let r =
-                unsafe { libc::setpriority(libc::PRIO_PROCESS, pid as libc::id_t, FOLLOWER_NICE) };
-            if r != 0 {
-                tracing::debug!(process = name, "setpriority refused");
-            }
-        }
-        tracing::info!(process = name, pid, "started");
-        procs.push(Proc {
-            name,
-            kind: *kind,
-            child: Some(child),
-            pid,
-            status: None,
-            report: None,
-            report_file: keyboard
-                .filter(|_| interactive)
-                .map(|(k, _)| k.report.clone()),
-            killed: false,
-        });
+        procs.push(spawn(name, *kind, flags, bin, keyboard)?);
         let p = procs.last_mut().expect("just pushed");
         if *kind == ProcessKind::D2m2Driver {
             break; // the driver starts the ticks; nothing waits on it
@@ -594,10 +618,35 @@ fn supervise(
             tracing::info!("interrupted: stopping the session");
             return Ok(());
         }
-        for p in procs.iter_mut() {
-            if p.poll()? && p.kind != ProcessKind::D2m2Driver && p.failed() {
-                bail!("{} (pid {}) failed: {:?}", p.name, p.pid, p.status);
+        let mut restart = Vec::new();
+        for (i, p) in procs.iter_mut().enumerate() {
+            if p.replaced || !p.poll()? || p.kind == ProcessKind::D2m2Driver || !p.failed() {
+                continue;
             }
+            let restarts = restarts_done.iter().filter(|n| **n == p.name).count() as u32;
+            if cfg.supervisor.restart.iter().any(|r| r == p.name)
+                && restarts < cfg.supervisor.max_restarts
+                && !(keyboard.is_some() && p.kind == ProcessKind::Console)
+            {
+                restart.push(i);
+            } else if !p.reported_death {
+                p.reported_death = true;
+                tracing::warn!(process = p.name, status = ?p.status, "died (not restarted)");
+            }
+        }
+        for i in restart {
+            let (name, kind) = (procs[i].name, procs[i].kind);
+            let (_, _, flags) = plan
+                .iter()
+                .find(|(n, _, _)| *n == name)
+                .context("restart: not in the plan")?;
+            let bin = &binaries[plan.iter().position(|(n, _, _)| *n == name).unwrap_or(0)];
+            tracing::warn!(process = name, status = ?procs[i].status, "died: restarting it");
+            procs[i].replaced = true;
+            restarts_done.push(name);
+            procs.push(spawn(name, kind, flags, bin, keyboard)?);
+        }
+        for p in procs.iter_mut().filter(|p| !p.replaced) {
             if keyboard.is_some() && p.kind == ProcessKind::Console && p.poll()? {
                 // The surgeon quit: the session ends.
                 tracing::info!("the keyboard console quit: stopping the session");
@@ -620,6 +669,89 @@ fn supervise(
         }
         std::thread::sleep(Duration::from_millis(20));
     }
+}
+
+/// Starts one process of the plan (in its own process group; every process
+/// but the driver and the controller at nice 10).
+fn spawn(
+    name: &'static str,
+    kind: ProcessKind,
+    flags: &[String],
+    bin: &Path,
+    keyboard: Option<(&KeyboardConsole, &QuietStderr)>,
+) -> Result<Proc> {
+    let kind = &kind;
+    let mut cmd = Command::new(bin);
+    cmd.args(flags);
+    let interactive = *kind == ProcessKind::Console && keyboard.is_some();
+    match keyboard {
+        Some((_, quiet)) if interactive => {
+            // The terminal, and the foreground process group.
+            cmd.stdin(Stdio::inherit())
+                .stdout(Stdio::inherit())
+                .stderr(Stdio::from(quiet.original.try_clone()?));
+        }
+        Some((_, quiet)) => {
+            cmd.stdin(Stdio::null())
+                .stdout(Stdio::piped())
+                .stderr(Stdio::from(quiet.log.try_clone()?));
+            std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+        }
+        None => {
+            cmd.stdin(Stdio::null())
+                .stdout(Stdio::piped())
+                .stderr(Stdio::inherit());
+            std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+        }
+    }
+    if std::env::var_os("RUST_LOG").is_none() {
+        cmd.env("RUST_LOG", "warn");
+    }
+    let child = cmd
+        .spawn()
+        .with_context(|| format!("cannot start {}", bin.display()))?;
+    let pid = child.id();
+    if !matches!(kind, ProcessKind::D2m2Driver | ProcessKind::ForceController) {
+        // The servo loop (driver ⇄ controller) comes first on the two
+        // cores: everything else runs at a lower priority (nice 10, no
+        // real-time scheduling). Best effort: a refusal only logs.
+        // SAFETY: setpriority(2) on a pid we just spawned; no memory.
+        let r = unsafe { libc::setpriority(libc::PRIO_PROCESS, pid as libc::id_t, FOLLOWER_NICE) };
+        if r != 0 {
+            tracing::debug!(process = name, "setpriority refused");
+        }
+    }
+    tracing::info!(process = name, pid, "started");
+    Ok(Proc {
+        name,
+        kind: *kind,
+        child: Some(child),
+        pid,
+        status: None,
+        report: None,
+        report_file: keyboard
+            .filter(|_| interactive)
+            .map(|(k, _)| k.report.clone()),
+        killed: false,
+        replaced: false,
+        cpu_s: None,
+        reported_death: false,
+    })
+}
+
+/// The CPU time (user + system) process `pid` has used, s, from
+/// `/proc/<pid>/stat` (an exited, not yet reaped child still has its
+/// totals there); `None` once it is gone.
+fn cpu_seconds(pid: u32) -> Option<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The fields after the command name (which may hold spaces): state is
+    // field 3, utime 14, stime 15 (clock ticks).
+    let mut fields = stat.get(stat.rfind(')')? + 2..)?.split_whitespace();
+    let utime: f64 = fields.nth(11)?.parse().ok()?;
+    let stime: f64 = fields.next()?.parse().ok()?;
+    // SAFETY: sysconf(3) reads a system constant; no memory is involved.
+    let ticks_per_s = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    (ticks_per_s > 0).then(|| (utime + stime) / ticks_per_s as f64)
 }
 
 /// Waits for `p`'s `Running` heartbeat.
@@ -694,6 +826,9 @@ fn summarize(procs: &[Proc], out: &Path, prefix: &str, lockstep: bool, interrupt
                 "pid": p.pid,
                 "exit_code": p.status.and_then(|s| s.code()),
                 "interrupted": p.report.as_ref().map(|r| r.interrupted),
+                "killed_by_signal": p.status.and_then(|s| std::os::unix::process::ExitStatusExt::signal(&s)),
+                "restarted": p.replaced,
+                "cpu_s": p.cpu_s,
             })
         })
         .collect();
@@ -742,6 +877,8 @@ fn summarize(procs: &[Proc], out: &Path, prefix: &str, lockstep: bool, interrupt
             "slips": pick("slips"),
             "slipped_s": pick("slipped_s"),
             "disabled_at_step": pick("disabled_at_step"),
+            "hold_episodes": pick("hold_episodes"),
+            "hold_reaction_ms_max": pick("hold_reaction_ms_max"),
         },
         "latency_us": pick("latency_us"),
         "force": {
@@ -882,3 +1019,7 @@ mod tests {
         }
     }
 }
+
+#[cfg(test)]
+#[path = "session_cmd_hostile.rs"]
+mod hostile;

@@ -64,10 +64,36 @@ pub fn finish(program: &str, result: Result<()>) -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("{program}: error: {}", one_line(&e));
-            ExitCode::from(2)
+            ExitCode::from(e.downcast_ref::<Failed>().map_or(2, |f| f.code))
         }
     }
 }
+
+/// An error that ends the program with its own exit status (not 2): a run
+/// that did happen and reported, but failed (`beatforce session`: 1).
+#[derive(Debug)]
+pub struct Failed {
+    code: u8,
+    message: String,
+}
+
+impl Failed {
+    /// An error leaving with status `code`.
+    pub fn new(code: u8, message: impl Into<String>) -> Self {
+        Self {
+            code,
+            message: message.into(),
+        }
+    }
+}
+
+impl std::fmt::Display for Failed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for Failed {}
 
 /// A process's whole `main`: parses the command line (help, version and
 /// usage errors as [`parse_args`]), starts logging ([`init_logging`]), runs
@@ -81,9 +107,19 @@ pub fn main<P: clap::Parser>(program: &str, run: impl FnOnce(&P) -> Result<()>) 
     finish(program, run(&cli))
 }
 
-/// An error and its causes on one line.
+/// An error and its causes on one line: line breaks and tabs become spaces,
+/// and any other control character (a NUL, an escape sequence quoted from a
+/// hostile file) is shown escaped, so the line cannot rewrite the terminal.
 pub fn one_line(e: &anyhow::Error) -> String {
-    format!("{e:#}").replace('\n', " ")
+    let mut line = String::new();
+    for c in format!("{e:#}").chars() {
+        match c {
+            '\n' | '\r' | '\t' => line.push(' '),
+            c if c.is_control() => line.extend(c.escape_default()),
+            c => line.push(c),
+        }
+    }
+    line
 }
 
 /// `tracing` to stderr, filtered by `RUST_LOG` (default `info`), coloured
@@ -184,6 +220,23 @@ impl Timeouts {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn one_line_escapes_control_characters_quoted_from_a_hostile_file() {
+        // Found by fuzz/fuzz_targets/relaxation_csv.rs: a cell of NUL bytes
+        // was quoted raw into the error line (the relaxation and heart CSV
+        // share the table reader).
+        let data = b"t,x,y,z\n0,0,0,0\n0.04,0.0000049\0\0\x1b[2J,0,0\n";
+        let e = beatforce_heart::HeartTrack::from_csv(data).unwrap_err();
+        let line = one_line(&anyhow::Error::from(e).context("bad.csv"));
+        assert!(
+            line.starts_with("bad.csv: ")
+                && line.ends_with(r"column `x`: `0.0000049\u{0}\u{0}\u{1b}[2J` is not a number"),
+            "{line}"
+        );
+        let e = anyhow::anyhow!("a\r\nb\tc");
+        assert_eq!(one_line(&e), "a  b c");
+    }
 
     #[test]
     fn the_shipped_files_are_the_defaults() {

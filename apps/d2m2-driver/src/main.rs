@@ -65,7 +65,9 @@
 //! included), the torque subscriber's counters, `interrupted`, and
 //! `details` = `{mode, scenario, heart, steps, period_us_p50/p99/max`
 //! (interval between consecutive sensing instants), `deadline_misses,
-//! late_commands, held_steps, disabled_at_step, latency_us {p50, p99, max}`
+//! late_commands, held_steps, hold_episodes, hold_reaction_ms_max`
+//! (the longest time from the last command's arrival to the first tick on
+//! the hold torque), `disabled_at_step, latency_us {p50, p99, max}`
 //! (publish of the joint state → arrival of its command, late ones
 //! included), `axes {x, y, z: {phase2_rms_n, phase2_max_abs_n,
 //! phase3_rms_n, peak_force_n}}` (metrics of the *true* contact force, as
@@ -80,6 +82,8 @@
 //! lockstep tick timeout, a command for a future tick, IPC failure), with
 //! one line on stderr and nothing on stdout.
 
+#[cfg(test)]
+mod alloc_tests;
 mod config;
 mod hardware;
 mod histogram;
@@ -191,6 +195,11 @@ struct Outcome {
     slips: u64,
     /// Their total lateness, s (simulated time lags wall-clock time by it).
     slipped_s: f64,
+    /// Times the commands stopped long enough for the hold.
+    hold_episodes: u64,
+    /// The longest time from the last command's arrival to the first tick
+    /// on the hold torque (the reaction to a dead or frozen controller), ms.
+    hold_reaction_ms_max: Option<f64>,
 }
 
 /// Takes every waiting command at `now_ns` while tick `n` is pending;
@@ -425,6 +434,8 @@ fn run_real_time(
     let at = |anchor: Instant, k: u64| anchor + Duration::from_nanos(period_ns.saturating_mul(k));
     let mut policy = CommandPolicy::new(cfg.hold_after_missed, cfg.command_timeout_s, 0);
     let mut last_tau = Vector5::zeros();
+    let mut last_command_at: Option<Instant> = None;
+    let mut holding = false;
     let mut was_degraded = false;
     let mut controller_left = false;
     for n in 0..hw.steps() as u64 {
@@ -478,13 +489,28 @@ fn run_real_time(
             Some(_) => policy.arrived(n, since_t0_ns(Instant::now())),
             None => policy.missed(n, since_t0_ns(Instant::now())),
         };
+        if source == Source::Command {
+            last_command_at = Some(Instant::now());
+            holding = false;
+        }
         let tau = match (source, &cmd) {
             (Source::Command, Some(c)) => {
                 last_tau = Vector5::from(c.tau_nm);
                 last_tau
             }
             (Source::RepeatLast, _) => last_tau,
-            (Source::Hold, _) => hw.gravity_torque(&q) - qd * damping,
+            (Source::Hold, _) => {
+                if !holding {
+                    holding = true;
+                    if let Some(at) = last_command_at {
+                        let ms = at.elapsed().as_secs_f64() * 1e3;
+                        out.hold_episodes += 1;
+                        out.hold_reaction_ms_max =
+                            Some(out.hold_reaction_ms_max.map_or(ms, |m: f64| m.max(ms)));
+                    }
+                }
+                hw.gravity_torque(&q) - qd * damping
+            }
             (Source::Disabled, _) | (Source::Command, None) => {
                 if out.disabled_at_step.is_none() {
                     out.disabled_at_step = policy.disabled_at();
@@ -621,6 +647,8 @@ fn run(cli: &Cli) -> Result<()> {
         "held_steps": out.held_steps,
         "slips": out.slips,
         "slipped_s": out.slipped_s,
+        "hold_episodes": out.hold_episodes,
+        "hold_reaction_ms_max": out.hold_reaction_ms_max,
         "disabled_at_step": out.disabled_at_step,
         "latency_us": latency,
         "axes": axes_json(&metrics),

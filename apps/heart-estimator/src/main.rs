@@ -51,10 +51,10 @@ use anyhow::{Context, Result, bail};
 use beatforce_app::{Beat, ProcessReport, SessionArgs, StepFollower, Timeouts, TrackingArgs};
 use beatforce_estimate::{Estimate, HeartEstimator};
 use beatforce_ipc::{
-    Bounds, Channel, HeartEstimate, Message, ProcessKind, ProcessState, SubscriberOptions,
-    TrackerStatus, TrackingSample, monotonic_now_ns,
+    Bounds, Channel, HeartEstimate, Message, ProcessKind, ProcessState, Publisher, Subscriber,
+    SubscriberOptions, TrackerStatus, TrackingSample, monotonic_now_ns,
 };
-use beatforce_sim::{tick_ns, tick_time_s};
+use beatforce_sim::{Scenario, tick_ns, tick_time_s};
 use clap::Parser;
 use nalgebra::Vector3;
 use std::path::PathBuf;
@@ -157,6 +157,67 @@ struct Counts {
     interrupted: bool,
 }
 
+/// The loop's state from tick to tick: the tracking input, the estimate
+/// output, the estimator and what was counted.
+struct Estimating<'a, E: HeartEstimator> {
+    lockstep: bool,
+    samples: Subscriber<TrackingSample>,
+    est_pub: Publisher<HeartEstimate>,
+    est_bounds: Bounds,
+    estimator: &'a E,
+    state: E::State,
+    counts: Counts,
+}
+
+impl<E: HeartEstimator> Estimating<'_, E> {
+    /// The tick of the tracker's `status` (the crate docs' steps 1 to 3);
+    /// `ticks`: the ticks handled before it. Allocation-free (but for an
+    /// error's message).
+    fn on_status(&mut self, scenario: &Scenario, status: &TrackerStatus, ticks: u64) -> Result<()> {
+        let counts = &mut self.counts;
+        if ticks == 0 {
+            tracing::info!(step = status.step, "first tracker status: estimating");
+        }
+        let n = usize::try_from(status.step).context("tracker step out of range")?;
+        let t_n = tick_time_s(scenario, n);
+        let s_n = status.stamp.capture_ns;
+        let now_ns = if self.lockstep {
+            s_n
+        } else {
+            monotonic_now_ns()
+        };
+        while let Some(m) = self.samples.try_receive(now_ns)? {
+            counts.received += 1;
+            if m.valid() == Some(true) {
+                self.estimator
+                    .update(&mut self.state, &estimator_sample(s_n, t_n, &m));
+                counts.updates += 1;
+            }
+        }
+        if self.lockstep && counts.received != status.samples_sent {
+            bail!(
+                "lockstep: lost tracking samples: {} received by tick {n}, the tracker sent {}",
+                counts.received,
+                status.samples_sent
+            );
+        }
+        let est = self.estimator.estimate(&self.state, t_n);
+        let msg = wire_estimate(s_n, &est, &self.est_bounds).unwrap_or_else(|| {
+            counts.unusable += 1;
+            unusable_estimate(s_n)
+        });
+        self.est_pub
+            .send(&msg)
+            .with_context(|| format!("heart estimate at tick {n}"))?;
+        if counts.converged_at_s.is_none() && est.converged && !est.tracking_stale {
+            counts.converged_at_s = Some(t_n);
+            tracing::info!(t_s = t_n, "the estimate is usable");
+        }
+        counts.rejected_outliers = self.estimator.status(&self.state).rejected_outliers;
+        Ok(())
+    }
+}
+
 fn run(cli: &Cli) -> Result<()> {
     let cfg = Timeouts::load(cli.config.as_deref())?;
     let scenario = cli.session.scenario()?;
@@ -181,7 +242,7 @@ fn run(cli: &Cli) -> Result<()> {
     let cp_bounds = cp.bounds();
     let cp_bounds =
         cp_bounds.with_max_age_ns(cp_bounds.max_age_ns + (latency_s * 1e9).round() as u64);
-    let mut samples = session.subscriber::<TrackingSample>(
+    let samples = session.subscriber::<TrackingSample>(
         cp,
         SubscriberOptions::new()
             .buffer_size(cp.settings().subscriber_max_buffer_size)
@@ -194,9 +255,8 @@ fn run(cli: &Cli) -> Result<()> {
         lockstep,
         tick_ns(&scenario, 1),
     )?;
-    let mut est_pub = session.publisher::<HeartEstimate>(Channel::HeartEstimate)?;
-    let est_bounds = Channel::HeartEstimate.bounds();
-    let mut state = estimator.initial_state();
+    let est_pub = session.publisher::<HeartEstimate>(Channel::HeartEstimate)?;
+    let state = estimator.initial_state();
     beat.now(ProcessState::Running)?;
     tracing::info!(
         prefix,
@@ -206,7 +266,15 @@ fn run(cli: &Cli) -> Result<()> {
         "waiting for the tracker"
     );
 
-    let mut counts = Counts::default();
+    let mut tick = Estimating {
+        lockstep,
+        samples,
+        est_pub,
+        est_bounds: Channel::HeartEstimate.bounds(),
+        estimator: &estimator,
+        state,
+        counts: Counts::default(),
+    };
     let followed = beatforce_app::follow(
         &mut statuses,
         &mut beat,
@@ -214,44 +282,14 @@ fn run(cli: &Cli) -> Result<()> {
         &cfg,
         "tracker status",
         prefix,
-        |status, ticks| {
-            if ticks == 0 {
-                tracing::info!(step = status.step, "first tracker status: estimating");
-            }
-            let n = usize::try_from(status.step).context("tracker step out of range")?;
-            let t_n = tick_time_s(&scenario, n);
-            let s_n = status.stamp.capture_ns;
-            let now_ns = if lockstep { s_n } else { monotonic_now_ns() };
-            while let Some(m) = samples.try_receive(now_ns)? {
-                counts.received += 1;
-                if m.valid() == Some(true) {
-                    estimator.update(&mut state, &estimator_sample(s_n, t_n, &m));
-                    counts.updates += 1;
-                }
-            }
-            if lockstep && counts.received != status.samples_sent {
-                bail!(
-                    "lockstep: lost tracking samples: {} received by tick {n}, the tracker sent {}",
-                    counts.received,
-                    status.samples_sent
-                );
-            }
-            let est = estimator.estimate(&state, t_n);
-            let msg = wire_estimate(s_n, &est, &est_bounds).unwrap_or_else(|| {
-                counts.unusable += 1;
-                unusable_estimate(s_n)
-            });
-            est_pub
-                .send(&msg)
-                .with_context(|| format!("heart estimate at tick {n}"))?;
-            if counts.converged_at_s.is_none() && est.converged && !est.tracking_stale {
-                counts.converged_at_s = Some(t_n);
-                tracing::info!(t_s = t_n, "the estimate is usable");
-            }
-            counts.rejected_outliers = estimator.status(&state).rejected_outliers;
-            Ok(())
-        },
+        |status, ticks| tick.on_status(&scenario, &status, ticks),
     )?;
+    let Estimating {
+        samples,
+        est_pub,
+        mut counts,
+        ..
+    } = tick;
     counts.ticks = followed.ticks;
     counts.interrupted = followed.interrupted;
     if counts.unusable > 0 {
@@ -286,6 +324,9 @@ fn run(cli: &Cli) -> Result<()> {
 fn main() -> ExitCode {
     beatforce_app::main::<Cli>("heart-estimator", run)
 }
+
+#[cfg(test)]
+mod alloc_tests;
 
 #[cfg(test)]
 mod tests {

@@ -194,6 +194,25 @@ fn records_exactly_what_was_published() {
         std::fs::metadata(&out).unwrap().len()
     );
     assert!(!dir.path().join("session.mcap.partial").exists());
+    assert!(
+        report["details"]["chunks"].as_u64().unwrap() >= 1,
+        "{report}"
+    );
+    assert_eq!(report["details"]["moved_aside"], serde_json::Value::Null);
+    for ch in [Channel::D2m2MeasuredJs, Channel::HeartEstimate] {
+        let c = &report["details"]["channels"][ch.name()];
+        assert_eq!(c["publishers"], 1, "{ch}: {c}");
+        assert_eq!(c["publishers_left"], 1, "{ch}: {c}");
+        assert_eq!(c["missed_at_join"], 0, "{ch}: {c}");
+        assert_eq!(c["refused"], 0, "{ch}: {c}");
+    }
+    let procs = report["details"]["processes"].as_array().unwrap();
+    assert!(
+        procs
+            .iter()
+            .any(|p| p["pid"] == pid && p["kind"] == "recorder" && p["end"] == "stopped"),
+        "{report}"
+    );
 
     let rec = Recording::read(&out).unwrap();
     assert!(bit_eq(&rec.joint_states, &js));

@@ -24,7 +24,9 @@
 //! * **Metadata record [`META_NAME`] (`beatforce.session`)**: the
 //!   [`SessionMeta`], one key per field, each value the field's JSON text
 //!   (`"paper-fig6"` with its quotes, `0.25`, `null`, `true`).
-//! * Chunked, zstd, chunk CRCs, message indexes and a summary.
+//! * Chunked, zstd, chunk CRCs, message indexes and a summary. The header,
+//!   one chunk holding every schema and channel, and the metadata come
+//!   first; then the message chunks, each followed by its message indexes.
 //!
 //! ## Invariants
 //!
@@ -32,17 +34,55 @@
 //!   [`RecordingWriter::create`] writes to `FILE.partial` and
 //!   [`RecordingWriter::finish`] renames it to `FILE` only once the MCAP
 //!   summary and end magic are written and the file is synced.
+//! * **Never an earlier recording destroyed**: a `FILE.partial` found at
+//!   [`RecordingWriter::create`] (left by a killed recorder) is moved to
+//!   `FILE.1.partial` (`.2.`, … : the first free one, [`aside_path`], never
+//!   replacing a file) before the new `FILE.partial` is created, so a
+//!   restarted recorder keeps recording and the earlier part stays
+//!   readable with [`Recording::read_recovered`].
 //! * **Only valid messages in, only valid messages out**: the writer refuses
-//!   a message that is not the channel's type or that fails
-//!   `Message::check_content(&channel.bounds())`; the reader applies the
-//!   same check to every decoded message and rejects the file otherwise.
+//!   a message that is not the channel's type, that fails
+//!   `Message::check_content(&channel.bounds())`, or a heartbeat of another
+//!   process kind than its channel's (a [`RecordingError::Refused`]: nothing
+//!   written, the writer still usable); the reader applies the same checks
+//!   to every decoded message and rejects the file otherwise.
 //! * **No partial results, no panics**: [`Recording::read`] reads the whole
 //!   file (CRCs checked, the end magic required) before it returns anything;
 //!   a truncated or corrupt file, a bad message, a missing metadata record is
 //!   a typed [`RecordingError`], one line, naming the file (and for a message
 //!   its topic and index on that topic).
 //! * Per channel, messages are returned in file order, which is the order
-//!   the recorder received them (per publisher: sequence order).
+//!   the recorder received them (per publisher: sequence order; a restarted
+//!   publisher starts again at `seq` 1).
+//!
+//! ## Crash safety
+//!
+//! * **Complete chunks only, written as they close.** Chunks are assembled
+//!   in memory (mcap's `disable_seeking` mode: no chunk header with
+//!   placeholder lengths ever reaches the file) and a chunk is closed and
+//!   handed to the kernel — chunk and message indexes, no byte kept in this
+//!   process — by [`RecordingWriter::flush`], or by [`RecordingWriter::write`]
+//!   once it holds [`WriterOptions::chunk_max_messages`] messages (default
+//!   4096) or [`WriterOptions::chunk_max_bytes`] uncompressed bytes (default
+//!   1 MiB). The recorder also flushes on a wall-clock interval
+//!   (`flush_interval_s`, default 0.25 s). So, whenever the writing process
+//!   is killed, the file is: a prefix of complete records, then at most one
+//!   torn record.
+//! * **Durability (fsync policy).** A killed process loses nothing the
+//!   kernel holds, so surviving `SIGKILL` needs no `fsync`. Against an OS
+//!   crash or power loss, with [`WriterOptions::sync_chunks`] (default on)
+//!   a background thread `fdatasync`s the file after every flushed chunk
+//!   (requests coalesce; the writing thread never waits for the disk), and
+//!   [`RecordingWriter::finish`] `fsync`s before the rename.
+//! * **Recovery.** [`Recording::read_recovered`] reads a finished, an
+//!   unfinished (`.partial`) or a damaged file up to its last complete
+//!   valid chunk and says what it kept ([`RecoveryReport`]: `complete`,
+//!   chunks and messages read, bytes read and discarded, the reason it
+//!   stopped). A chunk counts only whole: its CRC is checked before its
+//!   messages are decoded, and one bad message drops the whole chunk and
+//!   ends the read. Per channel, what it returns is a gap-free prefix of
+//!   what the file holds. The strict [`Recording::read`] still rejects any
+//!   such file.
 //!
 //! ## Example
 //!
@@ -57,6 +97,11 @@
 //! let mut cf = TipWrench::new(700_000, 1, [0.5, 0.0, -1.25]);
 //! cf.stamp.seq = 1;
 //! w.write(Channel::D2m2MeasuredCf, &cf).unwrap();
+//! // Flushed, the chunk is in `run.mcap.partial`: a crash now loses nothing.
+//! w.flush().unwrap();
+//! let (so_far, report) = Recording::read_recovered(w.partial_path()).unwrap();
+//! assert_eq!(so_far.tip_wrenches, vec![cf]);
+//! assert!(!report.complete && report.messages_read == 1);
 //! let summary = w.finish().unwrap();
 //! assert_eq!(summary.recorded["d2m2/measured_cf"], 1);
 //!
@@ -66,21 +111,24 @@
 //! ```
 
 mod meta;
+mod recover;
 mod wire;
+mod writer;
 
 pub use meta::{RecordedDesiredForce, RecordedHeartFeed, SessionMeta};
+pub use recover::RecoveryReport;
 pub use wire::Recorded;
+pub use writer::{MAX_CHUNK_BYTES, RecordingSummary, RecordingWriter, WriterOptions, aside_path};
 
 use beatforce_ipc::{
     Channel, ConsoleCommand, ControllerState, HeartEstimate, HeartTruth, Heartbeat, JointState,
     JointTorqueCommand, ProcessKind, TipWrench, TrackerStatus, TrackingSample,
 };
-use mcap::records::{MessageHeader, Metadata, Record};
+use mcap::records::Record;
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
-use mcap::{Compression, WriteOptions};
-use std::collections::{BTreeMap, HashMap};
+use std::collections::HashMap;
 use std::fs::File;
-use std::io::{BufWriter, Read};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 
 /// The name of the metadata record holding the [`SessionMeta`].
@@ -169,28 +217,6 @@ fn one_line(s: impl std::fmt::Display) -> String {
     s.to_string().replace('\n', " ")
 }
 
-/// What [`RecordingWriter::finish`] wrote.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct RecordingSummary {
-    /// The final path.
-    pub path: PathBuf,
-    /// Messages written per channel name (every channel, zeros included).
-    pub recorded: BTreeMap<String, u64>,
-    /// File size, bytes.
-    pub bytes: u64,
-}
-
-/// Writes one session recording (see the crate docs).
-pub struct RecordingWriter {
-    path: PathBuf,
-    partial: PathBuf,
-    shown: String,
-    writer: mcap::Writer<BufWriter<File>>,
-    /// MCAP channel id and count, in [`Channel::ALL`] order.
-    channels: Vec<(Channel, u16, u64)>,
-    buf: Vec<u8>,
-}
-
 /// `FILE.partial` for `FILE`.
 pub fn partial_path(path: &Path) -> PathBuf {
     let mut s = path.as_os_str().to_owned();
@@ -217,156 +243,6 @@ fn schema_of(channel: Channel) -> (&'static str, String) {
             (ControllerState::SCHEMA_NAME, ControllerState::json_schema())
         }
         Channel::Heartbeat(_) => (Heartbeat::SCHEMA_NAME, Heartbeat::json_schema()),
-    }
-}
-
-fn channel_index(channel: Channel) -> usize {
-    // ALL holds every channel, so the search always succeeds.
-    Channel::ALL
-        .iter()
-        .position(|c| *c == channel)
-        .unwrap_or_default()
-}
-
-impl RecordingWriter {
-    /// Creates `path.partial` (replacing one left over), writes the header,
-    /// every channel and schema, and the session metadata.
-    pub fn create(path: &Path, meta: &SessionMeta) -> Result<Self, RecordingError> {
-        let partial = partial_path(path);
-        let shown = partial.display().to_string();
-        let file = File::create(&partial).map_err(|e| RecordingError::Io {
-            path: shown.clone(),
-            action: "cannot create",
-            detail: one_line(e),
-        })?;
-        let mcap_err = |e: mcap::McapError| RecordingError::Mcap {
-            path: shown.clone(),
-            detail: one_line(e),
-        };
-        let mut writer = WriteOptions::new()
-            .compression(Some(Compression::Zstd))
-            .compression_threads(0)
-            .profile("beatforce")
-            .create(BufWriter::with_capacity(1 << 16, file))
-            .map_err(mcap_err)?;
-        let mut channels = Vec::with_capacity(Channel::ALL.len());
-        for channel in Channel::ALL {
-            let (name, schema) = schema_of(channel);
-            let schema_id = writer
-                .add_schema(name, SCHEMA_ENCODING, schema.as_bytes())
-                .map_err(mcap_err)?;
-            let id = writer
-                .add_channel(
-                    schema_id,
-                    &topic(channel),
-                    MESSAGE_ENCODING,
-                    &BTreeMap::new(),
-                )
-                .map_err(mcap_err)?;
-            channels.push((channel, id, 0));
-        }
-        writer
-            .write_metadata(&Metadata {
-                name: META_NAME.to_owned(),
-                metadata: meta.to_map().map_err(|detail| RecordingError::Meta {
-                    path: shown.clone(),
-                    detail,
-                })?,
-            })
-            .map_err(mcap_err)?;
-        Ok(Self {
-            path: path.to_owned(),
-            partial,
-            shown,
-            writer,
-            channels,
-            buf: Vec::with_capacity(512),
-        })
-    }
-
-    /// Writes `msg` on `channel`. Refused (nothing written) if `T` is not
-    /// the channel's payload type or the content fails the channel's
-    /// bounds; an I/O failure is an error too (the file is then unusable).
-    pub fn write<T: Recorded>(&mut self, channel: Channel, msg: &T) -> Result<(), RecordingError> {
-        let refused = |detail: String| RecordingError::Refused {
-            path: self.shown.clone(),
-            topic: topic(channel),
-            detail,
-        };
-        if T::TYPE_NAME != channel.payload_type_name() {
-            return Err(refused(format!(
-                "a {} is not a {}",
-                T::TYPE_NAME,
-                channel.payload_type_name()
-            )));
-        }
-        let msg = msg.normalized();
-        msg.check_content(&channel.bounds())
-            .map_err(|r| refused(format!("content check failed: {r}")))?;
-        self.buf.clear();
-        msg.encode(&mut self.buf)
-            .map_err(|e| refused(format!("cannot encode: {e}")))?;
-        let slot = &mut self.channels[channel_index(channel)];
-        let stamp = msg.stamp();
-        self.writer
-            .write_to_known_channel(
-                &MessageHeader {
-                    channel_id: slot.1,
-                    sequence: stamp.seq as u32,
-                    log_time: stamp.capture_ns,
-                    publish_time: stamp.capture_ns,
-                },
-                &self.buf,
-            )
-            .map_err(|e| RecordingError::Mcap {
-                path: self.shown.clone(),
-                detail: one_line(e),
-            })?;
-        slot.2 += 1;
-        Ok(())
-    }
-
-    /// Messages written so far on `channel`.
-    pub fn count(&self, channel: Channel) -> u64 {
-        self.channels[channel_index(channel)].2
-    }
-
-    /// Writes the summary and end magic, syncs the file and renames
-    /// `FILE.partial` to `FILE`.
-    pub fn finish(mut self) -> Result<RecordingSummary, RecordingError> {
-        let shown = self.shown.clone();
-        let io = |action: &'static str, e: std::io::Error| RecordingError::Io {
-            path: shown.clone(),
-            action,
-            detail: one_line(e),
-        };
-        self.writer.finish().map_err(|e| RecordingError::Mcap {
-            path: shown.clone(),
-            detail: one_line(e),
-        })?;
-        let recorded = self
-            .channels
-            .iter()
-            .map(|(c, _, n)| (c.name().to_owned(), *n))
-            .collect();
-        let file = self
-            .writer
-            .into_inner()
-            .into_inner()
-            .map_err(|e| io("cannot write", e.into_error()))?;
-        file.sync_all().map_err(|e| io("cannot sync", e))?;
-        let bytes = file.metadata().map_err(|e| io("cannot stat", e))?.len();
-        drop(file);
-        std::fs::rename(&self.partial, &self.path).map_err(|e| RecordingError::Io {
-            path: self.path.display().to_string(),
-            action: "cannot rename the finished .partial file",
-            detail: one_line(e),
-        })?;
-        Ok(RecordingSummary {
-            path: self.path,
-            recorded,
-            bytes,
-        })
     }
 }
 
@@ -416,6 +292,129 @@ fn decode_into<T: Recorded>(
     Ok(())
 }
 
+/// What the file has defined so far: schemas, channels, the metadata. Turns
+/// each MCAP record into messages of a [`Recording`]; shared by the strict
+/// and the recovering reader.
+struct Decoder<'a> {
+    shown: &'a str,
+    by_topic: HashMap<String, Channel>,
+    /// MCAP channel id → our channel (None: a topic of no concern).
+    ids: HashMap<u16, Option<Channel>>,
+    schemas: HashMap<u16, String>,
+    rec: Recording,
+    meta: Option<SessionMeta>,
+}
+
+impl<'a> Decoder<'a> {
+    fn new(shown: &'a str) -> Self {
+        Self {
+            shown,
+            by_topic: Channel::ALL.iter().map(|c| (topic(*c), *c)).collect(),
+            ids: HashMap::new(),
+            schemas: HashMap::new(),
+            rec: Recording {
+                heartbeats: ProcessKind::ALL.iter().map(|k| (*k, Vec::new())).collect(),
+                ..Recording::default()
+            },
+            meta: None,
+        }
+    }
+
+    fn mcap_err(&self, detail: String) -> RecordingError {
+        RecordingError::Mcap {
+            path: self.shown.to_owned(),
+            detail,
+        }
+    }
+
+    /// Takes in one record (from a chunk or not).
+    fn record(&mut self, opcode: u8, data: &[u8]) -> Result<(), RecordingError> {
+        let shown = self.shown;
+        // No string may overrun its record (mcap would reserve its length).
+        beatforce_heart::mcap_io::check_record_lengths(opcode, data)
+            .map_err(|e| self.mcap_err(e))?;
+        match mcap::parse_record(opcode, data).map_err(|e| self.mcap_err(one_line(e)))? {
+            Record::Schema { header, .. } => {
+                self.schemas.insert(header.id, header.name);
+            }
+            Record::Channel(c) => {
+                let ours = self.by_topic.get(&c.topic).copied();
+                if let Some(ch) = ours {
+                    let chan_err = |detail: String| RecordingError::Channel {
+                        path: shown.to_owned(),
+                        topic: c.topic.clone(),
+                        detail,
+                    };
+                    if c.message_encoding != MESSAGE_ENCODING {
+                        return Err(chan_err(format!(
+                            "message encoding `{}`, expected `{MESSAGE_ENCODING}`",
+                            c.message_encoding
+                        )));
+                    }
+                    let want = schema_of(ch).0;
+                    match self.schemas.get(&c.schema_id) {
+                        Some(name) if name == want => {}
+                        found => {
+                            return Err(chan_err(format!("schema {found:?}, expected `{want}`")));
+                        }
+                    }
+                }
+                if self.ids.insert(c.id, ours).is_some_and(|old| old != ours) {
+                    return Err(self.mcap_err(format!("channel id {} defined twice", c.id)));
+                }
+            }
+            Record::Message { header, data } => {
+                let ch = match self.ids.get(&header.channel_id) {
+                    Some(Some(ch)) => *ch,
+                    Some(None) => return Ok(()),
+                    None => {
+                        return Err(self.mcap_err(format!(
+                            "a message on undefined channel id {}",
+                            header.channel_id
+                        )));
+                    }
+                };
+                self.rec.push(ch, &data, shown)?;
+            }
+            Record::Metadata(m) if m.name == META_NAME => {
+                if self.meta.is_some() {
+                    return Err(RecordingError::Meta {
+                        path: shown.to_owned(),
+                        detail: "found twice".into(),
+                    });
+                }
+                self.meta = Some(SessionMeta::from_map(&m.metadata).map_err(|detail| {
+                    RecordingError::Meta {
+                        path: shown.to_owned(),
+                        detail,
+                    }
+                })?);
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// The recording, once its metadata was found.
+    fn finish(self) -> Result<Recording, RecordingError> {
+        let meta = self.meta.ok_or_else(|| RecordingError::Meta {
+            path: self.shown.to_owned(),
+            detail: "missing".into(),
+        })?;
+        Ok(Recording { meta, ..self.rec })
+    }
+}
+
+/// Reader options shared by both readers: CRCs checked, lengths bounded.
+fn reader_options() -> LinearReaderOptions {
+    LinearReaderOptions::default()
+        .with_prevalidate_chunk_crcs(true)
+        .with_validate_data_section_crc(true)
+        .with_validate_summary_section_crc(true)
+        .with_check_finishes_after_end_magic(true)
+        .with_record_length_limit(MAX_RECORD_BYTES)
+}
+
 impl Recording {
     /// Reads and validates the recording at `path` (see the crate docs).
     pub fn read(path: &Path) -> Result<Recording, RecordingError> {
@@ -434,29 +433,10 @@ impl Recording {
     }
 
     fn read_from(src: &mut dyn Read, shown: &str) -> Result<Recording, RecordingError> {
-        let mcap_err = |detail: String| RecordingError::Mcap {
-            path: shown.to_owned(),
-            detail,
-        };
-        let options = LinearReaderOptions::default()
-            .with_prevalidate_chunk_crcs(true)
-            .with_validate_data_section_crc(true)
-            .with_validate_summary_section_crc(true)
-            .with_check_finishes_after_end_magic(true)
-            .with_record_length_limit(MAX_RECORD_BYTES);
-        let mut reader = LinearReader::new_with_options(options.with_emit_chunks(false));
-        let by_topic: HashMap<String, Channel> =
-            Channel::ALL.iter().map(|c| (topic(*c), *c)).collect();
-        // MCAP channel id → our channel (None: a topic of no concern).
-        let mut ids: HashMap<u16, Option<Channel>> = HashMap::new();
-        let mut schemas: HashMap<u16, String> = HashMap::new();
-        let mut rec = Recording {
-            heartbeats: ProcessKind::ALL.iter().map(|k| (*k, Vec::new())).collect(),
-            ..Recording::default()
-        };
-        let mut meta = None;
+        let mut reader = LinearReader::new_with_options(reader_options().with_emit_chunks(false));
+        let mut dec = Decoder::new(shown);
         while let Some(event) = reader.next_event() {
-            let (opcode, data) = match event.map_err(|e| mcap_err(one_line(e)))? {
+            match event.map_err(|e| dec.mcap_err(one_line(e)))? {
                 LinearReadEvent::ReadRequest(need) => {
                     let n = need.clamp(1, READ_BLOCK);
                     let buf = reader.insert(n);
@@ -466,77 +446,11 @@ impl Recording {
                         detail: one_line(e),
                     })?;
                     reader.notify_read(got);
-                    continue;
                 }
-                LinearReadEvent::Record { opcode, data } => (opcode, data),
-            };
-            match mcap::parse_record(opcode, data).map_err(|e| mcap_err(one_line(e)))? {
-                Record::Schema { header, .. } => {
-                    schemas.insert(header.id, header.name);
-                }
-                Record::Channel(c) => {
-                    let ours = by_topic.get(&c.topic).copied();
-                    if let Some(ch) = ours {
-                        let chan_err = |detail: String| RecordingError::Channel {
-                            path: shown.to_owned(),
-                            topic: c.topic.clone(),
-                            detail,
-                        };
-                        if c.message_encoding != MESSAGE_ENCODING {
-                            return Err(chan_err(format!(
-                                "message encoding `{}`, expected `{MESSAGE_ENCODING}`",
-                                c.message_encoding
-                            )));
-                        }
-                        let want = schema_of(ch).0;
-                        match schemas.get(&c.schema_id) {
-                            Some(name) if name == want => {}
-                            found => {
-                                return Err(chan_err(format!(
-                                    "schema {found:?}, expected `{want}`"
-                                )));
-                            }
-                        }
-                    }
-                    if ids.insert(c.id, ours).is_some_and(|old| old != ours) {
-                        return Err(mcap_err(format!("channel id {} defined twice", c.id)));
-                    }
-                }
-                Record::Message { header, data } => {
-                    let ch = match ids.get(&header.channel_id) {
-                        Some(Some(ch)) => *ch,
-                        Some(None) => continue,
-                        None => {
-                            return Err(mcap_err(format!(
-                                "a message on undefined channel id {}",
-                                header.channel_id
-                            )));
-                        }
-                    };
-                    rec.push(ch, &data, shown)?;
-                }
-                Record::Metadata(m) if m.name == META_NAME => {
-                    if meta.is_some() {
-                        return Err(RecordingError::Meta {
-                            path: shown.to_owned(),
-                            detail: "found twice".into(),
-                        });
-                    }
-                    meta = Some(SessionMeta::from_map(&m.metadata).map_err(|detail| {
-                        RecordingError::Meta {
-                            path: shown.to_owned(),
-                            detail,
-                        }
-                    })?);
-                }
-                _ => {}
+                LinearReadEvent::Record { opcode, data } => dec.record(opcode, data)?,
             }
         }
-        rec.meta = meta.ok_or_else(|| RecordingError::Meta {
-            path: shown.to_owned(),
-            detail: "missing".into(),
-        })?;
-        Ok(rec)
+        dec.finish()
     }
 
     fn push(&mut self, ch: Channel, data: &[u8], path: &str) -> Result<(), RecordingError> {

@@ -1,6 +1,9 @@
 use super::*;
 use beatforce_ipc::{Message, ModeRequest, ProcessState, Stamp};
+use mcap::WriteOptions;
+use mcap::records::{MessageHeader, Metadata};
 use proptest::prelude::*;
+use std::collections::BTreeMap;
 
 /// Bitwise equality of messages: `Debug` prints each `f64` in its shortest
 /// round-trip form (and `-0.0` as such), so equal text ⇔ equal bits.
@@ -436,4 +439,391 @@ proptest! {
     fn arbitrary_bytes_are_errors(bytes in proptest::collection::vec(any::<u8>(), 0..400)) {
         prop_assert!(Recording::from_bytes(&bytes, "f").is_err());
     }
+}
+
+// ------------------------------------------------------------ crash safety
+
+/// Writes the messages of `r` (one per channel) without finishing.
+fn write_one(w: &mut RecordingWriter, r: &Recording) {
+    w.write(Channel::D2m2MeasuredJs, &r.joint_states[0])
+        .unwrap();
+    w.write(Channel::D2m2MeasuredCf, &r.tip_wrenches[0])
+        .unwrap();
+    w.write(Channel::D2m2ServoJf, &r.torque_commands[0])
+        .unwrap();
+    w.write(Channel::DavinciMeasuredCp, &r.tracking_samples[0])
+        .unwrap();
+    w.write(Channel::DavinciOperatingState, &r.tracker_status[0])
+        .unwrap();
+    w.write(Channel::HeartEstimate, &r.heart_estimates[0])
+        .unwrap();
+    w.write(Channel::HeartMeasuredCp, &r.heart_truth[0])
+        .unwrap();
+    w.write(Channel::ConsoleSetpointCp, &r.console_commands[0])
+        .unwrap();
+    w.write(Channel::ControllerOperatingState, &r.controller_states[0])
+        .unwrap();
+    for (k, v) in &r.heartbeats {
+        w.write(Channel::Heartbeat(*k), &v[0]).unwrap();
+    }
+}
+
+fn no_auto_chunks() -> WriterOptions {
+    WriterOptions {
+        chunk_max_messages: u64::MAX,
+        chunk_max_bytes: MAX_CHUNK_BYTES,
+        sync_chunks: false,
+    }
+}
+
+/// A writer "killed" after `flushed` batches of one message per channel,
+/// each flushed as its own chunk, and one more batch left unflushed: the
+/// `.partial` file's bytes and its size after creation and after each flush.
+fn killed_writer(dir: &Path, flushed: u64) -> (Vec<u8>, Vec<u64>, Vec<Recording>) {
+    let path = dir.join("k.mcap");
+    let partial = partial_path(&path);
+    let mut w =
+        RecordingWriter::create_with(&path, &SessionMeta::example(), no_auto_chunks()).unwrap();
+    let size = || std::fs::metadata(&partial).unwrap().len();
+    let mut sizes = vec![size()];
+    let recs: Vec<Recording> = (0..flushed).map(every_type).collect();
+    for r in &recs {
+        write_one(&mut w, r);
+        assert_eq!(w.unflushed(), Channel::ALL.len() as u64);
+        assert_eq!(
+            size(),
+            *sizes.last().unwrap(),
+            "nothing written before the flush"
+        );
+        w.flush().unwrap();
+        assert_eq!(w.unflushed(), 0);
+        sizes.push(size());
+    }
+    assert_eq!(w.chunks(), flushed);
+    write_one(&mut w, &every_type(999));
+    // A kill: no destructor runs, what the process holds is lost.
+    std::mem::forget(w);
+    (std::fs::read(&partial).unwrap(), sizes, recs)
+}
+
+#[test]
+fn a_killed_writer_leaves_every_flushed_chunk_readable_and_only_those() {
+    let dir = tempfile::tempdir().unwrap();
+    let (bytes, sizes, recs) = killed_writer(dir.path(), 4);
+    assert_eq!(bytes.len() as u64, *sizes.last().unwrap());
+    assert!(
+        Recording::from_bytes(&bytes, "k").is_err(),
+        "not a finished file"
+    );
+    let (rec, rep) = Recording::recover_from_bytes(&bytes, "k").unwrap();
+    assert!(bit_eq(&rec, &merged(&recs)));
+    assert!(!rep.complete);
+    assert_eq!(rep.messages_read, 4 * Channel::ALL.len() as u64);
+    // The schema/channel chunk and the four message chunks.
+    assert_eq!(rep.chunks_read, 5);
+    assert_eq!(
+        (rep.bytes_read, rep.bytes_discarded),
+        (bytes.len() as u64, 0)
+    );
+    assert!(
+        rep.reason.as_deref().unwrap().contains("unfinished"),
+        "{rep:?}"
+    );
+
+    // Cut at every byte from the third chunk's start on: exactly the
+    // chunks that are whole. A chunk is whole once its record is, before
+    // the message indexes that follow it (which `sizes` include).
+    let mut last = 0;
+    for cut in sizes[2] as usize..=bytes.len() {
+        let flushed = sizes.iter().rposition(|s| *s as usize <= cut).unwrap();
+        let (rec, rep) = Recording::recover_from_bytes(&bytes[..cut], "k")
+            .unwrap_or_else(|e| panic!("cut {cut}: {e}"));
+        let whole = batches_in(&rec, &recs).unwrap_or_else(|| panic!("cut {cut}: not a prefix"));
+        assert!(
+            whole == flushed || whole == flushed + 1,
+            "cut {cut}: {whole}"
+        );
+        assert!(whole >= last, "cut {cut}: fewer chunks than a shorter cut");
+        last = whole;
+        assert_eq!(rep.messages_read, (whole * Channel::ALL.len()) as u64);
+        assert!(!rep.complete);
+        assert!(rep.bytes_read >= sizes[flushed] && rep.bytes_read <= cut as u64);
+        assert_eq!(rep.bytes_read + rep.bytes_discarded, cut as u64);
+        assert!(rep.reason.is_some());
+    }
+    assert_eq!(last, 4);
+    // Before the metadata is whole there is nothing to recover; after it,
+    // an empty recording.
+    for cut in 0..sizes[0] as usize {
+        if let Ok((rec, rep)) = Recording::recover_from_bytes(&bytes[..cut], "k") {
+            assert_eq!(rep.messages_read, 0, "cut {cut}");
+            assert_eq!(rec.meta, SessionMeta::example());
+        }
+    }
+    let e = Recording::recover_from_bytes(&bytes[..20], "k")
+        .unwrap_err()
+        .to_string();
+    assert!(e.starts_with("k: MCAP: nothing to recover: at byte"), "{e}");
+    let (rec, _) = Recording::recover_from_bytes(&bytes[..sizes[0] as usize], "k").unwrap();
+    assert_eq!(rec.total_messages(), 0);
+}
+
+#[test]
+fn a_finished_file_recovers_whole_and_any_cut_of_its_tail_keeps_the_chunks() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("f.mcap");
+    let mut w =
+        RecordingWriter::create_with(&path, &SessionMeta::example(), no_auto_chunks()).unwrap();
+    let recs: Vec<Recording> = (0..3).map(every_type).collect();
+    let mut last_chunk_start = 0;
+    for r in &recs {
+        last_chunk_start = std::fs::metadata(w.partial_path()).unwrap().len();
+        write_one(&mut w, r);
+        w.flush().unwrap();
+    }
+    let data_end = std::fs::metadata(w.partial_path()).unwrap().len();
+    let summary = w.finish().unwrap();
+    assert_eq!(summary.chunks, 3);
+    let bytes = std::fs::read(&path).unwrap();
+    let (rec, rep) = Recording::read_recovered(&path).unwrap();
+    assert!(rep.complete, "{rep:?}");
+    assert_eq!(rep.reason, None);
+    assert_eq!(
+        (rep.bytes_read, rep.bytes_discarded),
+        (bytes.len() as u64, 0)
+    );
+    assert!(bit_eq(&rec, &Recording::read(&path).unwrap()));
+    let mut last = 2;
+    // Every byte of the last chunk and its indexes, then through the
+    // summary in steps.
+    let tail = data_end as usize + 64;
+    let cuts = (last_chunk_start as usize..tail).chain((tail..bytes.len()).step_by(7));
+    for cut in cuts {
+        let (rec, rep) = Recording::recover_from_bytes(&bytes[..cut], "f").unwrap();
+        let whole = batches_in(&rec, &recs).unwrap_or_else(|| panic!("cut {cut}: not a prefix"));
+        assert!(whole >= last && whole <= 3, "cut {cut}: {whole}");
+        if cut as u64 >= data_end {
+            assert_eq!(whole, 3, "cut {cut}");
+        }
+        last = whole;
+        assert!(!rep.complete, "cut {cut}");
+        assert!(Recording::from_bytes(&bytes[..cut], "f").is_err());
+    }
+}
+
+/// How many of `recs` (whole, in order) `rec` holds, if it is such a prefix.
+fn batches_in(rec: &Recording, recs: &[Recording]) -> Option<usize> {
+    (0..=recs.len()).find(|n| bit_eq(rec, &merged_or_empty(&recs[..*n])))
+}
+
+fn merged_or_empty(recs: &[Recording]) -> Recording {
+    if recs.is_empty() {
+        Recording {
+            meta: SessionMeta::example(),
+            heartbeats: ProcessKind::ALL.iter().map(|k| (*k, Vec::new())).collect(),
+            ..Recording::default()
+        }
+    } else {
+        merged(recs)
+    }
+}
+
+#[test]
+fn chunks_close_at_the_message_limit() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("c.mcap");
+    let opts = WriterOptions {
+        chunk_max_messages: 7,
+        ..no_auto_chunks()
+    };
+    let mut w = RecordingWriter::create_with(&path, &SessionMeta::example(), opts).unwrap();
+    let mut sent = Vec::new();
+    for i in 0..20u64 {
+        let m = stamped(TipWrench::new(i, i, [0.0, 0.0, 1.0]), i + 1);
+        w.write(Channel::D2m2MeasuredCf, &m).unwrap();
+        sent.push(m);
+    }
+    assert_eq!((w.chunks(), w.unflushed()), (2, 6));
+    let partial = w.partial_path().to_owned();
+    let (rec, rep) = Recording::read_recovered(&partial).unwrap();
+    assert_eq!(rec.tip_wrenches, sent[..14]);
+    assert_eq!(rep.messages_read, 14);
+    std::mem::forget(w);
+    for bad in [
+        WriterOptions {
+            chunk_max_messages: 0,
+            ..no_auto_chunks()
+        },
+        WriterOptions {
+            chunk_max_bytes: MAX_CHUNK_BYTES + 1,
+            ..no_auto_chunks()
+        },
+    ] {
+        let e =
+            RecordingWriter::create_with(&dir.path().join("b.mcap"), &SessionMeta::example(), bad)
+                .err()
+                .unwrap()
+                .to_string();
+        assert!(e.contains("bad writer options"), "{e}");
+    }
+}
+
+#[test]
+fn a_leftover_partial_file_is_moved_aside_never_replaced() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, _, first) = killed_writer(dir.path(), 2);
+    let path = dir.path().join("k.mcap");
+    let w = RecordingWriter::create(&path, &SessionMeta::example()).unwrap();
+    let aside = aside_path(&path, 1);
+    assert_eq!(w.moved_aside(), Some(aside.as_path()));
+    assert!(aside.ends_with("k.mcap.1.partial"));
+    let (rec, _) = Recording::read_recovered(&aside).unwrap();
+    assert!(bit_eq(&rec, &merged(&first)));
+    std::mem::forget(w);
+    // The next one goes to .2, and a finished writer leaves no .partial.
+    let mut w = RecordingWriter::create(&path, &SessionMeta::example()).unwrap();
+    assert_eq!(w.moved_aside(), Some(aside_path(&path, 2).as_path()));
+    assert!(aside.exists());
+    write_one(&mut w, &every_type(5));
+    w.finish().unwrap();
+    assert!(!partial_path(&path).exists());
+    assert_eq!(
+        Recording::read(&path).unwrap().total_messages(),
+        Channel::ALL.len()
+    );
+    assert_eq!(
+        Recording::read_recovered(&aside_path(&path, 2))
+            .unwrap()
+            .0
+            .total_messages(),
+        0
+    );
+}
+
+#[test]
+fn a_heartbeat_on_another_process_channel_is_refused_and_the_writer_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("h.mcap");
+    let mut w = RecordingWriter::create(&path, &SessionMeta::example()).unwrap();
+    let hb = stamped(
+        Heartbeat::new(1, ProcessKind::D2m2Driver, 7, ProcessState::Running),
+        1,
+    );
+    let e = w
+        .write(Channel::Heartbeat(ProcessKind::Console), &hb)
+        .unwrap_err();
+    assert!(matches!(e, RecordingError::Refused { .. }), "{e}");
+    assert!(e.to_string().contains("another process kind"), "{e}");
+    w.write(Channel::Heartbeat(ProcessKind::D2m2Driver), &hb)
+        .unwrap();
+    w.finish().unwrap();
+    let r = Recording::read(&path).unwrap();
+    assert_eq!(r.heartbeats_of(ProcessKind::D2m2Driver), [hb]);
+    assert!(r.heartbeats_of(ProcessKind::Console).is_empty());
+}
+
+/// Per channel, `part`'s messages are the first ones of `full`'s.
+fn is_prefix(part: &Recording, full: &Recording) -> bool {
+    fn pre<T: std::fmt::Debug>(a: &[T], b: &[T]) -> bool {
+        a.len() <= b.len() && bit_eq(&a, &&b[..a.len()])
+    }
+    pre(&part.joint_states, &full.joint_states)
+        && pre(&part.tip_wrenches, &full.tip_wrenches)
+        && pre(&part.torque_commands, &full.torque_commands)
+        && pre(&part.tracking_samples, &full.tracking_samples)
+        && pre(&part.tracker_status, &full.tracker_status)
+        && pre(&part.heart_estimates, &full.heart_estimates)
+        && pre(&part.heart_truth, &full.heart_truth)
+        && pre(&part.console_commands, &full.console_commands)
+        && pre(&part.controller_states, &full.controller_states)
+        && part
+            .heartbeats
+            .iter()
+            .zip(&full.heartbeats)
+            .all(|((_, a), (_, b))| pre(a, b))
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    #[test]
+    fn recovery_of_cut_or_mutated_files_never_panics_and_cuts_keep_a_prefix(
+        edits in proptest::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 0..8),
+        cut in any::<prop::sample::Index>(),
+        finished in any::<bool>(),
+    ) {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.mcap");
+        let opts = WriterOptions { chunk_max_messages: 20, ..no_auto_chunks() };
+        let mut w = RecordingWriter::create_with(&path, &SessionMeta::example(), opts).unwrap();
+        for i in 0..6 {
+            write_one(&mut w, &every_type(i));
+        }
+        let bytes = if finished {
+            w.finish().unwrap();
+            std::fs::read(&path).unwrap()
+        } else {
+            w.flush().unwrap();
+            let b = std::fs::read(partial_path(&path)).unwrap();
+            std::mem::forget(w);
+            b
+        };
+        let full = Recording::recover_from_bytes(&bytes, "p").unwrap().0;
+        prop_assert_eq!(full.total_messages(), 6 * Channel::ALL.len());
+        let keep = cut.index(bytes.len() + 1);
+        if let Ok((part, rep)) = Recording::recover_from_bytes(&bytes[..keep], "p") {
+            prop_assert!(is_prefix(&part, &full));
+            prop_assert_eq!(rep.bytes_read + rep.bytes_discarded, keep as u64);
+            prop_assert_eq!(rep.messages_read as usize, part.total_messages());
+        }
+        let mut b = bytes.clone();
+        for (at, v) in edits {
+            let i = at.index(b.len());
+            b[i] = v;
+        }
+        let _ = Recording::recover_from_bytes(&b, "p");
+        let _ = Recording::recover_from_bytes(&b[..keep], "p");
+    }
+}
+
+#[test]
+fn a_string_longer_than_its_record_is_an_error_not_a_4_gib_allocation() {
+    // Found by fuzz/fuzz_targets/recording_mcap.rs: a schema record declaring
+    // a 4 GiB name made the mcap crate reserve 4 GiB before failing.
+    let mut bytes = b"\x89MCAP0\r\n".to_vec();
+    bytes.push(mcap::records::op::SCHEMA);
+    bytes.extend_from_slice(&6u64.to_le_bytes());
+    bytes.extend_from_slice(&1u16.to_le_bytes());
+    bytes.extend_from_slice(&u32::MAX.to_le_bytes());
+    bytes.extend_from_slice(b"\x89MCAP0\r\n");
+    let e = Recording::from_bytes(&bytes, "p.mcap")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("p.mcap: ") && e.contains("overruns the record"),
+        "{e}"
+    );
+    assert!(Recording::recover_from_bytes(&bytes, "p.mcap").is_err());
+}
+
+#[test]
+fn a_chunk_with_one_bad_message_is_dropped_whole_and_ends_the_recovery() {
+    let good = r#"{"capture_ns":1,"seq":1,"step":0,"force_n":[0,0,1]}"#;
+    let bad = r#"{"capture_ns":2,"seq":2,"step":1,"force_n":[0,0,1000]}"#;
+    let bytes = custom(Channel::D2m2MeasuredCf, &[good, good, bad, good], true);
+    let (rec, rep) = Recording::recover_from_bytes(&bytes, "b").unwrap();
+    assert!(rec.tip_wrenches.is_empty(), "{:?}", rec.tip_wrenches);
+    assert_eq!(rep.messages_read, 0);
+    assert!(!rep.complete);
+    let why = rep.reason.unwrap();
+    assert!(
+        why.contains("message 2 on /d2m2/measured_cf") && why.contains("content check failed"),
+        "{why}"
+    );
+    assert!(!why.contains("b: "), "the path is not repeated: {why}");
+    // The same file without the bad message recovers whole.
+    let bytes = custom(Channel::D2m2MeasuredCf, &[good], true);
+    let (rec, rep) = Recording::recover_from_bytes(&bytes, "b").unwrap();
+    assert!(rep.complete && rep.reason.is_none(), "{rep:?}");
+    assert_eq!(rec.tip_wrenches.len(), 1);
 }

@@ -20,7 +20,8 @@
 //! Checked on every tick before the request, in this order: a fault or a
 //! tripped guard → Fault; deadman released or the console stale → Hold;
 //! the filtered normal force above `force_limit_n`, or the heart motion
-//! lost (`heart_lost`: the estimate is unusable), in Approach or Contact →
+//! lost (`heart_lost`: the estimate is unusable) for `heart_lost_grace_s`
+//! without a break, in Approach or Contact →
 //! Retract — a *safety retract*, after which no new approach starts until
 //! the request leaves `Force` and comes back (no automatic re-engagement);
 //! Free does not start an approach while the heart motion is lost. So **Contact is entered only from Approach**, and **every path
@@ -123,6 +124,10 @@ pub struct ModeConfig {
     pub contact_threshold_n: f64,
     /// ... held this long, s (default 0.01).
     pub contact_debounce_s: f64,
+    /// The heart motion lost this long in Approach or Contact retracts, s
+    /// (default 0.1: 2.5 video frames; shorter losses only fade the
+    /// feed-forward out and back in).
+    pub heart_lost_grace_s: f64,
     /// Time constant of the force filter, s (default 0.01).
     pub force_filter_s: f64,
     /// Approach speed along the normal, relative to the heart point, m/s (default 0.005).
@@ -155,6 +160,7 @@ impl Default for ModeConfig {
             force_limit_n: 10.0,
             contact_threshold_n: 0.6,
             contact_debounce_s: 0.01,
+            heart_lost_grace_s: 0.1,
             force_filter_s: 0.01,
             approach_speed_m_s: 0.005,
             retract_speed_m_s: 0.01,
@@ -218,6 +224,7 @@ impl ModeConfig {
             ("force_limit_n", self.force_limit_n),
             ("contact_threshold_n", self.contact_threshold_n),
             ("contact_debounce_s", self.contact_debounce_s),
+            ("heart_lost_grace_s", self.heart_lost_grace_s),
             ("force_filter_s", self.force_filter_s),
             ("approach_speed_m_s", self.approach_speed_m_s),
             ("retract_speed_m_s", self.retract_speed_m_s),
@@ -318,6 +325,8 @@ pub struct ModeState {
     /// A safety retract (force limit, heart motion lost) happened: no new
     /// approach until the request leaves `Force` and comes back.
     pub rearm_required: bool,
+    /// How long the heart motion has been lost without a break, s.
+    pub heart_lost_s: f64,
 }
 
 /// One tick's outputs.
@@ -423,6 +432,12 @@ impl ModeMachine {
         if inp.request != ModeRequest::Force {
             st.rearm_required = false;
         }
+        st.heart_lost_s = if inp.heart_lost {
+            st.heart_lost_s + h
+        } else {
+            0.0
+        };
+        let heart_gone = inp.heart_lost && st.heart_lost_s >= c.heart_lost_grace_s;
         let old = st.mode;
         let ready = inp.deadman && !inp.console_stale && !inp.input_stale;
         let mut next = old;
@@ -437,7 +452,7 @@ impl ModeMachine {
         } else if !ready {
             next = Mode::Hold;
         } else if matches!(old, Mode::Approach | Mode::Contact)
-            && (f > c.force_limit_n || inp.heart_lost)
+            && (f > c.force_limit_n || heart_gone)
         {
             next = Mode::Retract;
             st.rearm_required = true;
@@ -676,7 +691,13 @@ mod tests {
             heart_lost: true,
             ..ready(ModeRequest::Force, 1.0)
         };
-        assert_eq!(run(&m, &mut st, lost, 1), [Mode::Retract]);
+        // A loss shorter than the grace time only fades the feed-forward.
+        let grace = (0.1 / H) as usize;
+        assert!(run(&m, &mut st, lost, grace - 2).is_empty());
+        run(&m, &mut st, ready(ModeRequest::Force, 1.0), 1);
+        assert!(run(&m, &mut st, lost, grace - 2).is_empty());
+        assert_eq!(st.mode, Mode::Contact);
+        assert_eq!(run(&m, &mut st, lost, 3), [Mode::Retract]);
         // Off the tissue, the heart motion back, the request still Force:
         // Retract ends in Free and stays there (a safety retract needs a new
         // request).
@@ -722,7 +743,10 @@ mod tests {
             heart_lost: true,
             ..ready(ModeRequest::Force, 0.0)
         };
-        assert_eq!(run(&m, &mut st, lost, 1), [Mode::Retract]);
+        assert_eq!(
+            run(&m, &mut st, lost, (0.1 / H) as usize + 1),
+            [Mode::Retract]
+        );
     }
 
     #[test]

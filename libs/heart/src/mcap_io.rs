@@ -25,8 +25,8 @@
 //! ≥ 20 Hz).
 
 use crate::track::{HeartTrack, TrackError};
-use mcap::records::MessageHeader;
-use mcap::sans_io::{LinearReaderOptions, MessageReadEvent, MessageReader};
+use mcap::records::{MessageHeader, Record, op};
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::{Compression, WriteOptions};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -127,53 +127,190 @@ pub(crate) fn read(bytes: &[u8]) -> Result<HeartTrack, TrackError> {
     // Every chunk is decompressed whole and its CRC checked before any of
     // its records is used, the data and summary sections' CRCs are checked,
     // nothing may follow the end magic, and no record or chunk may exceed
-    // MAX_RECORD_BYTES: corrupt lengths cannot ask for absurd allocations.
+    // MAX_RECORD_BYTES, nor a string its record: corrupt lengths cannot ask
+    // for absurd allocations.
     let options = LinearReaderOptions::default()
         .with_prevalidate_chunk_crcs(true)
         .with_validate_data_section_crc(true)
         .with_validate_summary_section_crc(true)
         .with_check_finishes_after_end_magic(true)
-        .with_record_length_limit(MAX_RECORD_BYTES);
-    let mut reader = MessageReader::new_with_options(options);
+        .with_record_length_limit(MAX_RECORD_BYTES)
+        .with_emit_chunks(false);
+    let mut reader = LinearReader::new_with_options(options);
     let mut rest = bytes;
+    // MCAP channel id -> whether it is the heart topic.
+    let mut channels: BTreeMap<u16, bool> = BTreeMap::new();
     let mut t_s = Vec::new();
     let mut position_m = Vec::new();
     // The reader reports truncation and a bad end magic after the last
-    // message: nothing is returned before it has read to the end.
+    // record: nothing is returned before it has read to the end.
     while let Some(event) = reader.next_event() {
-        let message = match event.map_err(mcap_error)? {
-            MessageReadEvent::ReadRequest(need) => {
+        let (opcode, data) = match event.map_err(mcap_error)? {
+            LinearReadEvent::ReadRequest(need) => {
                 let n = need.min(rest.len());
                 reader.insert(n).copy_from_slice(&rest[..n]);
                 reader.notify_read(n);
                 rest = &rest[n..];
                 continue;
             }
-            MessageReadEvent::Message(message) => message,
+            LinearReadEvent::Record { opcode, data } => (opcode, data),
         };
-        if message.channel.topic != TOPIC {
-            continue;
+        check_record_lengths(opcode, data).map_err(TrackError::Mcap)?;
+        match mcap::parse_record(opcode, data).map_err(mcap_error)? {
+            Record::Channel(channel) => {
+                let ours = channel.topic == TOPIC;
+                if ours && channel.message_encoding != MESSAGE_ENCODING {
+                    return Err(TrackError::Encoding {
+                        topic: TOPIC,
+                        found: channel.message_encoding,
+                    });
+                }
+                if channels.insert(channel.id, ours).is_some_and(|o| o != ours) {
+                    return Err(TrackError::Mcap(format!(
+                        "channel id {} defined twice",
+                        channel.id
+                    )));
+                }
+            }
+            Record::Message { header, data } => {
+                match channels.get(&header.channel_id) {
+                    Some(true) => {}
+                    Some(false) => continue,
+                    None => {
+                        return Err(TrackError::Mcap(format!(
+                            "a message on undefined channel id {}",
+                            header.channel_id
+                        )));
+                    }
+                }
+                let index = t_s.len();
+                let point: HeartPoint =
+                    serde_json::from_slice(&data).map_err(|e| TrackError::Message {
+                        index,
+                        topic: TOPIC,
+                        message: e.to_string(),
+                    })?;
+                t_s.push(point.t_s);
+                position_m.push(Vector3::new(point.x_m, point.y_m, point.z_m));
+            }
+            _ => {}
         }
-        if message.channel.message_encoding != MESSAGE_ENCODING {
-            return Err(TrackError::Encoding {
-                topic: TOPIC,
-                found: message.channel.message_encoding.clone(),
-            });
-        }
-        let index = t_s.len();
-        let point: HeartPoint =
-            serde_json::from_slice(&message.data).map_err(|e| TrackError::Message {
-                index,
-                topic: TOPIC,
-                message: e.to_string(),
-            })?;
-        t_s.push(point.t_s);
-        position_m.push(Vector3::new(point.x_m, point.y_m, point.z_m));
     }
     if t_s.is_empty() {
         return Err(TrackError::MissingTopic { topic: TOPIC });
     }
     HeartTrack::new(t_s, position_m)
+}
+
+/// Checks that every length-prefixed string (and string map) of the MCAP
+/// record `body` with `opcode` lies inside the record, so that
+/// [`mcap::parse_record`] may be called on it. The `mcap` crate (0.26)
+/// reserves a string's declared length before reading it: a corrupt length
+/// in a record of a few bytes asked for up to 4 GiB (found by
+/// `fuzz/fuzz_targets/heart_mcap.rs`). Every MCAP reader of beatforce runs
+/// this on each record first. Layouts: the MCAP specification's records.
+pub fn check_record_lengths(opcode: u8, body: &[u8]) -> Result<(), String> {
+    let mut walk = Walk { opcode, rest: body };
+    match opcode {
+        op::HEADER => {
+            walk.string()?;
+            walk.string()
+        }
+        op::SCHEMA => {
+            walk.skip(2)?; // id
+            walk.string()?; // name
+            walk.string() // encoding (the data's own length is checked by mcap)
+        }
+        op::CHANNEL => {
+            walk.skip(4)?; // id, schema id
+            walk.string()?; // topic
+            walk.string()?; // message encoding
+            walk.string_map()
+        }
+        op::CHUNK => {
+            walk.skip(28)?; // start, end, uncompressed size, CRC
+            walk.string() // compression
+        }
+        op::CHUNK_INDEX => {
+            walk.skip(32)?; // start, end, chunk offset, chunk length
+            let n = walk.length()?;
+            walk.skip(n)?; // message index offsets
+            walk.skip(8)?; // message index length
+            walk.string() // compression
+        }
+        op::ATTACHMENT => {
+            walk.skip(16)?; // log time, create time
+            walk.string()?; // name
+            walk.string() // media type
+        }
+        op::ATTACHMENT_INDEX => {
+            walk.skip(40)?; // offset, length, log time, create time, size
+            walk.string()?;
+            walk.string()
+        }
+        op::METADATA => {
+            walk.string()?; // name
+            walk.string_map()
+        }
+        op::METADATA_INDEX => {
+            walk.skip(16)?; // offset, length
+            walk.string() // name
+        }
+        _ => Ok(()),
+    }
+}
+
+/// The unread part of a record, for [`check_record_lengths`].
+struct Walk<'a> {
+    opcode: u8,
+    rest: &'a [u8],
+}
+
+impl Walk<'_> {
+    fn skip(&mut self, n: usize) -> Result<(), String> {
+        if n > self.rest.len() {
+            return Err(format!(
+                "record 0x{:02x}: a field of {n} bytes overruns the record ({} bytes left)",
+                self.opcode,
+                self.rest.len()
+            ));
+        }
+        self.rest = &self.rest[n..];
+        Ok(())
+    }
+
+    fn length(&mut self) -> Result<usize, String> {
+        let Some((n, rest)) = self.rest.split_first_chunk::<4>() else {
+            return Err(format!("record 0x{:02x}: truncated", self.opcode));
+        };
+        self.rest = rest;
+        Ok(u32::from_le_bytes(*n) as usize)
+    }
+
+    fn string(&mut self) -> Result<(), String> {
+        let n = self.length()?;
+        self.skip(n)
+    }
+
+    fn string_map(&mut self) -> Result<(), String> {
+        let n = self.length()?;
+        let map = self.rest.get(..n).ok_or_else(|| {
+            format!(
+                "record 0x{:02x}: a map of {n} bytes overruns the record",
+                self.opcode
+            )
+        })?;
+        let mut entries = Walk {
+            opcode: self.opcode,
+            rest: map,
+        };
+        while !entries.rest.is_empty() {
+            entries.string()?;
+            entries.string()?;
+        }
+        self.rest = &self.rest[n..];
+        Ok(())
+    }
 }
 
 #[cfg(test)]
@@ -247,6 +384,43 @@ mod tests {
                 matches!(err, TrackError::Mcap(_)),
                 "cut at {cut}/{n}: {err}"
             );
+        }
+    }
+
+    #[test]
+    fn a_string_longer_than_its_record_is_refused_before_any_allocation() {
+        // Found by fuzz/fuzz_targets/heart_mcap.rs: a 17-byte header record
+        // declaring a 4 GiB profile string made the mcap crate reserve 4 GiB.
+        let mut bytes = b"\x89MCAP0\r\n".to_vec();
+        bytes.push(op::HEADER);
+        bytes.extend_from_slice(&8u64.to_le_bytes());
+        bytes.extend_from_slice(&u32::MAX.to_le_bytes());
+        bytes.extend_from_slice(b"abcd");
+        bytes.extend_from_slice(b"\x89MCAP0\r\n");
+        let err = HeartTrack::from_mcap(&bytes).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "not a readable MCAP file: record 0x01: a field of 4294967295 bytes overruns the record (4 bytes left)"
+        );
+        // Records with strings: whole, they pass; cut anywhere, they fail.
+        let records: [(u8, &[u8]); 4] = [
+            (
+                op::CHANNEL,
+                b"\x01\x00\x01\x00\x01\x00\x00\x00a\x01\x00\x00\x00j\
+                  \x0a\x00\x00\x00\x01\x00\x00\x00k\x01\x00\x00\x00v",
+            ),
+            (op::METADATA, b"\x01\x00\x00\x00m\x00\x00\x00\x00"),
+            (op::CHUNK_INDEX, &[0u8; 48]),
+            (op::ATTACHMENT_INDEX, &[0u8; 48]),
+        ];
+        for (opcode, body) in records {
+            assert_eq!(check_record_lengths(opcode, body), Ok(()), "{opcode}");
+            for cut in 0..body.len() {
+                assert!(
+                    check_record_lengths(opcode, &body[..cut]).is_err(),
+                    "{opcode} cut at {cut}"
+                );
+            }
         }
     }
 

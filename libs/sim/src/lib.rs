@@ -47,6 +47,7 @@ pub mod console;
 pub mod contact_meter;
 pub mod heart_profile;
 pub mod plant;
+pub mod reduced;
 pub mod run;
 pub mod scenario;
 

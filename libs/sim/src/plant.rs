@@ -223,7 +223,12 @@ impl Plant {
         let h = self.sub_period_s;
         state.qd_rad_s = Vector5::zeros();
         for _ in 0..self.substeps {
-            let c = self.contact(&state.q_rad, &state.qd_rad_s, &heart.sample(state.t_s), &state.tissue);
+            let c = self.contact(
+                &state.q_rad,
+                &state.qd_rad_s,
+                &heart.sample(state.t_s),
+                &state.tissue,
+            );
             for i in 0..3 {
                 if c.touching[i] {
                     let d = Deformation::new(c.deformation_m[i], c.deformation_rate_m_s[i]);

@@ -419,7 +419,9 @@ impl<'a> World<'a> {
     /// disabled): see [`Plant::advance_braked`].
     pub fn apply_braked(&mut self) {
         self.n += 1;
-        self.sim.plant.advance_braked(&mut self.state, &self.profile);
+        self.sim
+            .plant
+            .advance_braked(&mut self.state, &self.profile);
     }
 
     /// The per-axis metrics of the ticks sensed so far.

@@ -87,9 +87,15 @@ pub struct Command {
     pub pulse_start_s: f64,
     /// Pulse width, s.
     pub pulse_width_s: f64,
-    /// Pulse period, s.
+    /// Pulse period, s, in [`MIN_PULSE_PERIOD_S`], 3600].
     pub pulse_period_s: f64,
 }
+
+/// The shortest pulse period a scenario may ask for, s: a 100 Hz pulse train
+/// is far beyond the force loop's bandwidth already, and every pulse edge is
+/// a settling window of the metrics (a period of 1e-300 s asked for ~1e303
+/// of them, and hung the simulator).
+pub const MIN_PULSE_PERIOD_S: f64 = 0.01;
 
 /// Where the heart motion comes from.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -303,11 +309,12 @@ impl Scenario {
             f64::MAX,
             "[0, inf)",
         )?;
-        positive(
+        within(
             "command.pulse_period_s",
             c.pulse_period_s,
+            MIN_PULSE_PERIOD_S,
             3600.0,
-            "(0, 3600]",
+            "[0.01, 3600]",
         )?;
         positive(
             "command.pulse_width_s",
@@ -569,6 +576,28 @@ mod tests {
             let s = Scenario::bundled(name).unwrap().unwrap();
             assert_eq!(&s.name, name);
         }
+    }
+
+    #[test]
+    fn a_pulse_period_far_below_the_control_rate_is_refused_not_a_hang() {
+        // Found by fuzz/fuzz_targets/scenario_toml.rs: `command_edges_s` (the
+        // simulator's metrics windows) looped ~1e291 times for this file.
+        let text = BUNDLED[1]
+            .1
+            .replacen("pulse_period_s = 2.0", "pulse_period_s = 1e-9", 1)
+            .replacen("pulse_width_s = 1.0", "pulse_width_s = 1e-10", 1);
+        let e = Scenario::from_toml(&text, "s.toml")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "s.toml: command.pulse_period_s = 0.000000001 is out of range [0.01, 3600]"
+        );
+        let fast = text
+            .replacen("pulse_period_s = 1e-9", "pulse_period_s = 0.01", 1)
+            .replacen("duration_s = 15.0", "duration_s = 3600.0", 1);
+        let s = Scenario::from_toml(&fast, "s.toml").unwrap();
+        assert!(s.command_edges_s().len() <= 2 * 360_000 + 1);
     }
 
     #[test]
