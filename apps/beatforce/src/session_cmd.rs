@@ -623,6 +623,14 @@ fn supervise(
             if p.replaced || !p.poll()? || p.kind == ProcessKind::D2m2Driver || !p.failed() {
                 continue;
             }
+            if !p.reported_death {
+                // Its iceoryx2 resources: a dead subscriber would block
+                // lossless (lockstep) publishers, a dead publisher keeps its
+                // channel's one publisher slot.
+                if let Err(e) = session.cleanup_dead_nodes() {
+                    tracing::warn!(process = p.name, "cleaning its dead node failed: {e}");
+                }
+            }
             let restarts = restarts_done.iter().filter(|n| **n == p.name).count() as u32;
             if cfg.supervisor.restart.iter().any(|r| r == p.name)
                 && restarts < cfg.supervisor.max_restarts

@@ -136,6 +136,7 @@ pub(crate) fn read(bytes: &[u8]) -> Result<HeartTrack, TrackError> {
         .with_check_finishes_after_end_magic(true)
         .with_record_length_limit(MAX_RECORD_BYTES)
         .with_emit_chunks(false);
+    check_uncompressed_chunks(bytes).map_err(TrackError::Mcap)?;
     let mut reader = LinearReader::new_with_options(options);
     let mut rest = bytes;
     // MCAP channel id -> whether it is the heart topic.
@@ -258,6 +259,65 @@ pub fn check_record_lengths(opcode: u8, body: &[u8]) -> Result<(), String> {
         }
         _ => Ok(()),
     }
+}
+
+/// Checks that the records of every uncompressed chunk of the MCAP file
+/// `bytes` lie inside the chunk. The `mcap` crate's (0.26) linear reader
+/// subtracts a chunk record's length from what is left of the chunk without
+/// checking it (an overflow: a panic where overflow checks are on, a
+/// wrapped count in the product's release build; found by
+/// `fuzz/fuzz_targets/heart_mcap.rs`). Compressed chunks are not affected;
+/// damage elsewhere is left to the reader, which reports it.
+pub fn check_uncompressed_chunks(bytes: &[u8]) -> Result<(), String> {
+    let mut at = 8; // the magic
+    while let Some((&opcode, len)) = bytes.get(at..at + 9).and_then(|h| h.split_first()) {
+        let len = u64::from_le_bytes(len.try_into().expect("8 bytes"));
+        let start = at + 9;
+        let Some(body) = usize::try_from(len)
+            .ok()
+            .and_then(|n| bytes.get(start..start.checked_add(n)?))
+        else {
+            return Ok(()); // truncated: the reader says so
+        };
+        match opcode {
+            op::FOOTER => return Ok(()),
+            op::CHUNK => check_chunk_records(body)?,
+            _ => {}
+        }
+        at = start + body.len();
+    }
+    Ok(())
+}
+
+/// [`check_uncompressed_chunks`] for the chunk record `body`.
+fn check_chunk_records(body: &[u8]) -> Result<(), String> {
+    let mut walk = Walk {
+        opcode: op::CHUNK,
+        rest: body,
+    };
+    walk.skip(28)?; // start, end, uncompressed size, CRC
+    let n = walk.length()?;
+    let compressed = !walk.rest.get(..n).is_some_and(<[u8]>::is_empty);
+    walk.skip(n)?;
+    let Some((size, records)) = walk.rest.split_first_chunk::<8>() else {
+        return Err("record 0x06: truncated".to_owned());
+    };
+    if compressed {
+        return Ok(());
+    }
+    let size = usize::try_from(u64::from_le_bytes(*size)).unwrap_or(usize::MAX);
+    let mut records = &records[..size.min(records.len())];
+    while !records.is_empty() {
+        let overrun = || "record 0x06: a record of the uncompressed chunk overruns it".to_owned();
+        let (head, rest) = records.split_first_chunk::<9>().ok_or_else(overrun)?;
+        let len = u64::from_le_bytes(head[1..].try_into().expect("8 bytes"));
+        let len = usize::try_from(len)
+            .ok()
+            .filter(|&l| l <= rest.len())
+            .ok_or_else(overrun)?;
+        records = &rest[len..];
+    }
+    Ok(())
 }
 
 /// The unread part of a record, for [`check_record_lengths`].
@@ -422,6 +482,51 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_record_overrunning_its_uncompressed_chunk_is_an_error_not_an_overflow() {
+        // Found by fuzz/fuzz_targets/heart_mcap.rs: the mcap crate's reader
+        // subtracted the record's length from the 0 bytes left of the chunk.
+        let mut chunk = vec![0u8; 28]; // start, end, uncompressed size, CRC
+        chunk.extend_from_slice(&0u32.to_le_bytes()); // compression: none
+        chunk.extend_from_slice(&4u64.to_le_bytes()); // 4 bytes of records...
+        chunk.push(op::METADATA_INDEX); // ...but a record of 9 + 16 bytes
+        chunk.extend_from_slice(&16u64.to_le_bytes());
+        chunk.extend_from_slice(&[0u8; 16]);
+        let mut bytes = b"\x89MCAP0\r\n".to_vec();
+        bytes.push(op::CHUNK);
+        bytes.extend_from_slice(&(chunk.len() as u64).to_le_bytes());
+        bytes.extend_from_slice(&chunk);
+        bytes.extend_from_slice(b"\x89MCAP0\r\n");
+        let err = HeartTrack::from_mcap(&bytes).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "not a readable MCAP file: record 0x06: a record of the uncompressed chunk overruns it"
+        );
+        // The product's own chunks (zstd) and an uncompressed file pass.
+        let mcap = track(30).to_mcap().unwrap();
+        assert_eq!(check_uncompressed_chunks(&mcap), Ok(()));
+        let mut w = WriteOptions::new()
+            .compression(None)
+            .create(Cursor::new(Vec::new()))
+            .unwrap();
+        let s = w.add_schema("x", "jsonschema", b"{}").unwrap();
+        let c = w.add_channel(s, TOPIC, "json", &BTreeMap::new()).unwrap();
+        for i in 0..3 {
+            let h = MessageHeader {
+                channel_id: c,
+                sequence: i,
+                log_time: u64::from(i),
+                publish_time: u64::from(i),
+            };
+            w.write_to_known_channel(&h, b"{}").unwrap();
+        }
+        w.finish().unwrap();
+        assert_eq!(
+            check_uncompressed_chunks(&w.into_inner().into_inner()),
+            Ok(())
+        );
     }
 
     #[test]
