@@ -65,6 +65,8 @@ fn the_keyboard_console_engages_contact_changes_the_force_and_retracts() {
     }
     let id = std::process::id();
     let prefix = format!("tui{id}");
+    // Removes the prefix's files even when an assertion fails first.
+    let _files = beatforce_integration_tests::TestPrefix(prefix.clone());
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("tui.mcap");
     let status = dir.path().join("status");
