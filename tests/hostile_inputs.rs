@@ -27,13 +27,13 @@ fn shipped(path: &str) -> Vec<u8> {
     std::fs::read(workspace().join(path)).unwrap_or_else(|e| panic!("{path}: {e}"))
 }
 
-/// `text` cut at `fraction` of its length, inside a line.
-fn truncated(bytes: &[u8], fraction: f64) -> Vec<u8> {
-    let mut cut = (bytes.len() as f64 * fraction) as usize;
-    while cut > 1 && matches!(bytes[cut - 1], b'\n' | b'\r') {
-        cut -= 1;
-    }
-    bytes[..cut].to_vec()
+/// `csv` cut in the middle, right after the first cell of a row: a row
+/// with too few cells (a cut elsewhere may leave a shorter valid file).
+fn truncated_csv(csv: &[u8]) -> Vec<u8> {
+    let text = std::str::from_utf8(csv).expect("UTF-8");
+    let row = text[text.len() / 2..].find('\n').expect("rows") + text.len() / 2 + 1;
+    let comma = text[row..].find(',').expect("cells") + row;
+    csv[..=comma].to_vec()
 }
 
 /// CSV time series with header `header` (`t,x,f` or `t,x,y,z`).
@@ -58,7 +58,7 @@ fn hostile_csv(header: &str, valid: &[u8]) -> Vec<Case> {
         ("garbage", garbage()),
         ("header only", format!("{header}\n").into_bytes()),
         ("wrong header", b"time,a,b\n0,0,0\n".to_vec()),
-        ("truncated", truncated(valid, 0.5)),
+        ("truncated", truncated_csv(valid)),
         ("NaN", table("NaN")),
         ("infinity", table("inf")),
         ("overflowing number", table("1e999")),
@@ -81,6 +81,14 @@ fn hostile_csv(header: &str, valid: &[u8]) -> Vec<Case> {
     ]
 }
 
+/// `toml` cut right after the `=` of its last assignment: a key without a
+/// value, whatever came before.
+fn truncated_toml(toml: &[u8]) -> Vec<u8> {
+    let text = std::str::from_utf8(toml).expect("UTF-8");
+    let at = text.rfind(" = ").expect("an assignment");
+    toml[..at + 2].to_vec()
+}
+
 /// TOML settings: the same hostile shapes for every settings file. `key`
 /// is a numeric key of the file, `valid` the shipped file.
 fn hostile_toml(key: &str, valid: &[u8]) -> Vec<Case> {
@@ -88,7 +96,7 @@ fn hostile_toml(key: &str, valid: &[u8]) -> Vec<Case> {
     vec![
         ("garbage", garbage()),
         ("not TOML", b"[[[ = =\n".to_vec()),
-        ("truncated", truncated(valid, 0.6)),
+        ("truncated", truncated_toml(valid)),
         ("NaN", with("nan")),
         ("infinity", with("inf")),
         ("huge number", with("1e308")),

@@ -273,18 +273,22 @@ pub fn check_uncompressed_chunks(bytes: &[u8]) -> Result<(), String> {
     while let Some((&opcode, len)) = bytes.get(at..at + 9).and_then(|h| h.split_first()) {
         let len = u64::from_le_bytes(len.try_into().expect("8 bytes"));
         let start = at + 9;
-        let Some(body) = usize::try_from(len)
+        let end = usize::try_from(len)
             .ok()
-            .and_then(|n| bytes.get(start..start.checked_add(n)?))
-        else {
-            return Ok(()); // truncated: the reader says so
-        };
+            .and_then(|n| start.checked_add(n))
+            .unwrap_or(usize::MAX);
+        // The reader works through a chunk as its bytes arrive: a truncated
+        // chunk is checked as far as it goes.
+        let body = &bytes[start.min(bytes.len())..end.min(bytes.len())];
         match opcode {
             op::FOOTER => return Ok(()),
             op::CHUNK => check_chunk_records(body)?,
             _ => {}
         }
-        at = start + body.len();
+        if end > bytes.len() {
+            return Ok(()); // truncated: the reader says so
+        }
+        at = end;
     }
     Ok(())
 }
@@ -504,6 +508,11 @@ mod tests {
             err.to_string(),
             "not a readable MCAP file: record 0x06: a record of the uncompressed chunk overruns it"
         );
+        // The same chunk cut short (the reader starts on a chunk before its
+        // end has arrived): still an error, not an overflow.
+        for cut in [bytes.len() - 9, bytes.len() - 20] {
+            assert!(HeartTrack::from_mcap(&bytes[..cut]).is_err(), "{cut}");
+        }
         // The product's own chunks (zstd) and an uncompressed file pass.
         let mcap = track(30).to_mcap().unwrap();
         assert_eq!(check_uncompressed_chunks(&mcap), Ok(()));
