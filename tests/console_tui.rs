@@ -77,15 +77,36 @@ fn the_keyboard_console_engages_contact_changes_the_force_and_retracts() {
     let shipped = std::fs::read_to_string(workspace().join("config/session-console-contact.toml"))
         .expect("config/session-console-contact.toml");
     assert!(shipped.contains("heart_input = \"truth\""), "{shipped}");
+    // The driver's watchdog is the faults tests' subject, not this one's:
+    // on a loaded two-core machine, the driver's own loop can stall past
+    // the shipped 30 ms, which disables the robot for good and leaves the
+    // approach without a tool that moves. A 2 s watchdog keeps this test
+    // about the console.
+    let driver = dir.path().join("d2m2-driver.toml");
+    let shipped_driver = std::fs::read_to_string(workspace().join("config/d2m2-driver.toml"))
+        .expect("config/d2m2-driver.toml");
+    assert!(shipped_driver.contains("command_timeout_s = 0.03"));
+    std::fs::write(
+        &driver,
+        shipped_driver.replace("command_timeout_s = 0.03", "command_timeout_s = 2.0"),
+    )
+    .unwrap();
+    let shipped_driver_entry = "d2m2-driver = \"config/d2m2-driver.toml\"";
+    assert!(shipped.contains(shipped_driver_entry), "{shipped}");
     std::fs::write(
         &config,
-        shipped.replace("heart_input = \"truth\"", "heart_input = \"estimate\""),
+        shipped
+            .replace("heart_input = \"truth\"", "heart_input = \"estimate\"")
+            .replace(
+                shipped_driver_entry,
+                &format!("d2m2-driver = {:?}", driver.display().to_string()),
+            ),
     )
     .unwrap();
     // The session keeps the terminal (the console's screen, then the
     // summary); its exit status goes to a file; the pane stays open after.
     let cmd = format!(
-        "cd {} && {} session --config {} --console keyboard --duration 40 --prefix {prefix} --out {}; echo \"exit=$?\" > {}; sleep 60",
+        "cd {} && {} session --config {} --console keyboard --duration 120 --prefix {prefix} --out {}; echo \"exit=$?\" > {}; sleep 60",
         workspace().display(),
         bin("beatforce").display(),
         config.display(),
@@ -110,6 +131,8 @@ fn the_keyboard_console_engages_contact_changes_the_force_and_retracts() {
         !s.contains("ticks 0\n") && s.contains("ticks ")
     });
     assert!(ok, "no ticks:\n{s}");
+    let (ok, s) = tmux.wait_for("the robot enabled", 30, |s| s.contains("robot: ENABLED"));
+    assert!(ok, "the driver's state:\n{s}");
 
     tmux.keys(&["d"]);
     let (ok, s) = tmux.wait_for("deadman on", 5, |s| s.contains("DEADMAN ON"));
@@ -120,16 +143,18 @@ fn the_keyboard_console_engages_contact_changes_the_force_and_retracts() {
         s.contains("requested force 2.0 N") && s.contains("requested mode: FORCE")
     });
     assert!(ok, "requested force / mode:\n{s}");
-    let (ok, s) = tmux.wait_for("the controller's desired force", 10, |s| {
+    // The bounds below only stop a hung run: each condition holds within
+    // seconds on a working one.
+    let (ok, s) = tmux.wait_for("the controller's desired force", 60, |s| {
         s.contains("desired   +2.00 N")
     });
     assert!(ok, "the controller's desired force 2 N on the normal:\n{s}");
     // The approach at 5 mm/s over the 10 mm gap: contact within ~3 s.
-    let (ok, s) = tmux.wait_for("CONTACT", 20, |s| s.contains("controller mode: CONTACT"));
+    let (ok, s) = tmux.wait_for("CONTACT", 60, |s| s.contains("controller mode: CONTACT"));
     assert!(ok, "the controller never reported CONTACT:\n{s}");
     // The live figures: the estimator's heart rate (the shipped recording
     // beats at 72 bpm), the controller state's latency, the tracking age.
-    let (ok, s) = tmux.wait_for("heart rate and latency", 10, |s| {
+    let (ok, s) = tmux.wait_for("heart rate and latency", 30, |s| {
         s.contains(" bpm") && s.contains("converged") && s.contains("ms after sensing")
     });
     assert!(ok, "heart rate / latency:\n{s}");
@@ -147,7 +172,7 @@ fn the_keyboard_console_engages_contact_changes_the_force_and_retracts() {
         s.contains("requested force 3.0 N")
     });
     assert!(ok, "requested 3 N:\n{s}");
-    let (ok, s) = tmux.wait_for("the controller's 3 N", 10, |s| {
+    let (ok, s) = tmux.wait_for("the controller's 3 N", 60, |s| {
         s.contains("desired   +3.00 N") && s.contains("controller mode: CONTACT")
     });
     assert!(ok, "the controller's desired force 3 N in contact:\n{s}");
@@ -157,7 +182,7 @@ fn the_keyboard_console_engages_contact_changes_the_force_and_retracts() {
         s.contains("requested mode: POSITION")
     });
     assert!(ok, "leave-contact request:\n{s}");
-    let (left, s) = tmux.wait_for("RETRACT or FREE", 20, |s| {
+    let (left, s) = tmux.wait_for("RETRACT or FREE", 60, |s| {
         s.contains("controller mode: RETRACT") || s.contains("controller mode: FREE")
     });
     assert!(left, "the controller never left contact:\n{s}");

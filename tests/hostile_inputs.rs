@@ -430,6 +430,20 @@ fn session_refuses_hostile_session_files() {
             text.replacen("rate_hz = ", "rate_hz = \"fast\" #", 1)
                 .into_bytes(),
         ),
+        (
+            "a process's settings file missing",
+            text.replacen(
+                "d2m2-driver = \"config/d2m2-driver.toml\"",
+                "d2m2-driver = \"config/no-such-driver.toml\"",
+                1,
+            )
+            .into_bytes(),
+        ),
+        (
+            "settings for a process the session does not have",
+            text.replacen("[configs]", "[configs]\nplanner = \"config/d2m2.toml\"", 1)
+                .into_bytes(),
+        ),
     ]);
     let prefix = TestPrefix::new("hs");
     let out: PathBuf = std::env::temp_dir().join(format!("{}-session.mcap", prefix.0));
@@ -445,4 +459,56 @@ fn session_refuses_hostile_session_files() {
             out.to_str().unwrap(),
         ])
     }));
+}
+
+/// The session hands each process the settings file its `[configs]` table
+/// names: a driver file with an out-of-range watchdog stops the session,
+/// and the driver's error names that file and key.
+#[test]
+fn a_session_hands_each_process_its_settings_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let driver = dir.path().join("driver.toml");
+    let shipped_driver = String::from_utf8(shipped("config/d2m2-driver.toml")).unwrap();
+    std::fs::write(
+        &driver,
+        shipped_driver.replacen("command_timeout_s = 0.03", "command_timeout_s = 99", 1),
+    )
+    .unwrap();
+    let session = dir.path().join("session.toml");
+    let text = String::from_utf8(shipped("config/session.toml")).unwrap();
+    let entry = "d2m2-driver = \"config/d2m2-driver.toml\"";
+    assert!(text.contains(entry));
+    std::fs::write(
+        &session,
+        text.replacen(
+            entry,
+            &format!("d2m2-driver = {:?}", driver.display().to_string()),
+            1,
+        ),
+    )
+    .unwrap();
+    let prefix = TestPrefix::new("hc");
+    let out = dir.path().join("session.mcap");
+    let run = run(
+        "beatforce",
+        &[
+            "session",
+            "--config",
+            session.to_str().unwrap(),
+            "--lockstep",
+            "--duration",
+            "2",
+            "--prefix",
+            &prefix.0,
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    let err = stderr(&run);
+    assert_eq!(run.status.code(), Some(1), "{err}");
+    let want = format!(
+        "d2m2-driver: error: {}: command_timeout_s = 99 is out of range [0.001, 10]",
+        driver.display()
+    );
+    assert!(err.contains(&want), "{err}");
 }

@@ -52,6 +52,7 @@ pub struct LivenessTracker {
     pid: Option<u32>,
     stopped: bool,
     node_dead: bool,
+    reported: Option<ProcessState>,
 }
 
 impl LivenessTracker {
@@ -64,6 +65,7 @@ impl LivenessTracker {
             pid: None,
             stopped: false,
             node_dead: false,
+            reported: None,
         }
     }
 
@@ -78,6 +80,13 @@ impl LivenessTracker {
                 .map_or(hb.stamp.capture_ns, |t| t.max(hb.stamp.capture_ns)),
         );
         self.stopped = hb.state() == Some(ProcessState::Stopping);
+        self.reported = hb.state();
+    }
+
+    /// The life-cycle state the last heartbeat reported (`None`: none yet,
+    /// or an unknown state value).
+    pub fn reported_state(&self) -> Option<ProcessState> {
+        self.reported
     }
 
     /// Takes in a node scan: the peer's node dead or gone means the process is.
@@ -193,6 +202,12 @@ impl HeartbeatMonitor {
         self.tracker.pid()
     }
 
+    /// The state the peer's last heartbeat reported (e.g. the driver's
+    /// `Degraded` while it holds or has disabled the robot).
+    pub fn reported_state(&self) -> Option<ProcessState> {
+        self.tracker.reported_state()
+    }
+
     /// The heartbeat subscriber's counters.
     pub fn stats(&self) -> ReceiveStats {
         self.subscriber.stats()
@@ -247,5 +262,16 @@ mod tests {
         assert_eq!(t.state(30), Liveness::Alive, "new pid: restarted");
         t.apply_scan(&NodeScan::default());
         assert_eq!(t.state(30), Liveness::Dead, "its node is gone");
+    }
+
+    #[test]
+    fn the_reported_state_is_the_last_heartbeats() {
+        let mut t = LivenessTracker::new(100, 0);
+        assert_eq!(t.reported_state(), None);
+        t.observe(&hb(10, 7, ProcessState::Running));
+        assert_eq!(t.reported_state(), Some(ProcessState::Running));
+        t.observe(&hb(20, 7, ProcessState::Degraded));
+        assert_eq!(t.reported_state(), Some(ProcessState::Degraded));
+        assert_eq!(t.state(20), Liveness::Alive, "degraded is still alive");
     }
 }

@@ -112,7 +112,23 @@ struct SessionFile {
     console_script: String,
     tracking: TrackingFile,
     supervisor: SupervisorFile,
+    /// Each process's own settings file, by binary name, passed to it as
+    /// `--config` (paths relative to the working directory). A process
+    /// without an entry runs on its built-in defaults, which equal its
+    /// shipped `config/<binary>.toml`.
+    #[serde(default)]
+    configs: BTreeMap<String, PathBuf>,
 }
+
+/// The session's processes, by binary name.
+const PROCESSES: [&str; 6] = [
+    "recorder",
+    "force-controller",
+    "heart-estimator",
+    "davinci-tracker",
+    "console",
+    "d2m2-driver",
+];
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -180,6 +196,14 @@ impl SessionFile {
                 "{file}: supervisor.max_restarts = {} is out of range [0, 100]",
                 s.supervisor.max_restarts
             );
+        }
+        for name in s.configs.keys() {
+            if !PROCESSES.contains(&name.as_str()) {
+                bail!(
+                    "{file}: configs.{name}: not a session process; allowed {}",
+                    PROCESSES.join(", ")
+                );
+            }
         }
         if !["estimate", "truth", "none"].contains(&s.heart_input.as_str()) {
             bail!(
@@ -453,6 +477,19 @@ pub fn run(args: Args) -> Result<()> {
         ),
         ("d2m2-driver", ProcessKind::D2m2Driver, with(&[])),
     ];
+    let mut plan = plan;
+    for (name, _, argv) in &mut plan {
+        if let Some(path) = cfg.configs.get(*name) {
+            if !path.is_file() {
+                bail!(
+                    "{}: configs.{name} = {:?}: no such file",
+                    args.config.display(),
+                    path.display()
+                );
+            }
+            argv.extend(["--config".to_owned(), path.display().to_string()]);
+        }
+    }
     let binaries = plan
         .iter()
         .map(|(name, _, _)| binary(name))
@@ -992,6 +1029,14 @@ mod tests {
         .unwrap();
         assert_eq!(cfg.scenario, "paper-fig7");
         assert_eq!(cfg.duration_s, 20.0);
+        // Every process gets its shipped settings file.
+        let named: Vec<&str> = cfg.configs.keys().map(String::as_str).collect();
+        let mut all = PROCESSES.to_vec();
+        all.sort_unstable();
+        assert_eq!(named, all);
+        for (name, path) in &cfg.configs {
+            assert_eq!(path, &PathBuf::from(format!("config/{name}.toml")));
+        }
     }
 
     #[test]
@@ -1017,6 +1062,11 @@ mod tests {
                 "[supervisor]",
                 "[supervisor]\nbogus = 1",
                 "unknown field `bogus`",
+            ),
+            (
+                "d2m2-driver = \"config/d2m2-driver.toml\"",
+                "d2m2-drivr = \"config/d2m2-driver.toml\"",
+                "configs.d2m2-drivr: not a session process",
             ),
         ] {
             let text = good.replacen(from, to, 1);

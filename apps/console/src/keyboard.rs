@@ -37,7 +37,9 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::settings::KeyboardSettings;
-use beatforce_ipc::{ControllerMode, ControllerState, HeartEstimate, fault};
+use beatforce_ipc::{
+    ControllerMode, ControllerState, HeartEstimate, Liveness, ProcessState, fault,
+};
 use beatforce_sim::console::{ConsoleFrame, ConsoleInput, ModeRequest};
 use crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 use ratatui::Frame;
@@ -92,6 +94,29 @@ pub struct Shared {
     /// Sensing instant of the newest controller state → its arrival here,
     /// ns; `u64::MAX`: unknown (lockstep, or none yet).
     state_age_ns: AtomicU64,
+    /// A `ROBOT_*` value: the driver's last heartbeat.
+    robot: AtomicU8,
+}
+
+/// No driver heartbeat yet.
+const ROBOT_UNKNOWN: u8 = 0;
+/// The driver runs normally: the robot applies the controller's torques.
+const ROBOT_ENABLED: u8 = 1;
+/// The driver reports `Degraded`: torque commands are missing, so it holds
+/// the arm (gravity compensation plus damping) or has disabled it (brakes
+/// on) for the rest of the session.
+const ROBOT_DEGRADED: u8 = 2;
+/// No driver heartbeat within the liveness deadline, or the driver ended.
+const ROBOT_SILENT: u8 = 3;
+
+/// The robot line of the screen for a `ROBOT_*` value.
+fn robot_text(v: u8) -> &'static str {
+    match v {
+        ROBOT_ENABLED => "robot: ENABLED",
+        ROBOT_DEGRADED => "robot: HOLD / DISABLED (no usable torque command: see the driver's log)",
+        ROBOT_SILENT => "robot: DRIVER SILENT",
+        _ => "robot: waiting for the driver",
+    }
 }
 
 impl Shared {
@@ -125,6 +150,18 @@ impl Shared {
             self.desired_n[k].store(c.desired_force_n[k]);
             self.measured_n[k].store(c.measured_force_n[k]);
         }
+    }
+
+    /// The driver's liveness and last reported state (tick thread).
+    pub fn store_robot(&self, liveness: Liveness, reported: Option<ProcessState>) {
+        let v = match (liveness, reported) {
+            (Liveness::Alive, Some(ProcessState::Degraded)) => ROBOT_DEGRADED,
+            (Liveness::Alive, Some(ProcessState::Running)) => ROBOT_ENABLED,
+            (Liveness::Alive, _) => ROBOT_UNKNOWN,
+            (Liveness::Stale { .. } | Liveness::Dead, None) => ROBOT_UNKNOWN,
+            (Liveness::Stale { .. } | Liveness::Dead, Some(_)) => ROBOT_SILENT,
+        };
+        self.robot.store(v, Ordering::Relaxed);
     }
 
     /// The estimator's newest estimate (tick thread).
@@ -440,7 +477,7 @@ fn draw(f: &mut Frame, sh: &Shared, s: &Surgeon, info: &ScreenInfo) {
         Constraint::Length(6), // modes and requests
         Constraint::Length(8), // force bars
         Constraint::Length(5), // setpoint, estimate, latency
-        Constraint::Length(3), // faults, recording
+        Constraint::Length(4), // robot; faults, recording
         Constraint::Min(5),    // keys
     ])
     .split(f.area());
@@ -588,10 +625,13 @@ fn draw(f: &mut Frame, sh: &Shared, s: &Surgeon, info: &ScreenInfo) {
         faults.join(" ")
     };
     f.render_widget(
-        Paragraph::new(Line::from(format!(
-            "faults: {faults}   ·   recording: {}",
-            info.recording.as_deref().unwrap_or("(not given)")
-        )))
+        Paragraph::new(vec![
+            Line::from(robot_text(sh.robot.load(Ordering::Relaxed))),
+            Line::from(format!(
+                "faults: {faults}   ·   recording: {}",
+                info.recording.as_deref().unwrap_or("(not given)")
+            )),
+        ])
         .block(Block::new().borders(Borders::ALL)),
         rows[4],
     );
@@ -711,5 +751,24 @@ mod tests {
         assert!(max_step <= s.max_velocity_m_s * h * 1.0001, "{max_step}");
         assert_eq!(last.desired_force_n[s.normal_axis], 0.5);
         assert!(last.deadman && !last.clutch);
+    }
+
+    #[test]
+    fn the_robot_line_follows_the_drivers_heartbeat() {
+        let sh = Shared::new();
+        let line = |sh: &Shared| robot_text(sh.robot.load(Ordering::Relaxed));
+        assert_eq!(line(&sh), "robot: waiting for the driver");
+        sh.store_robot(Liveness::Alive, Some(ProcessState::Running));
+        assert_eq!(line(&sh), "robot: ENABLED");
+        sh.store_robot(Liveness::Alive, Some(ProcessState::Degraded));
+        assert!(
+            line(&sh).starts_with("robot: HOLD / DISABLED"),
+            "{}",
+            line(&sh)
+        );
+        sh.store_robot(Liveness::Stale { since_ns: 0 }, Some(ProcessState::Running));
+        assert_eq!(line(&sh), "robot: DRIVER SILENT");
+        sh.store_robot(Liveness::Dead, Some(ProcessState::Stopping));
+        assert_eq!(line(&sh), "robot: DRIVER SILENT");
     }
 }

@@ -47,8 +47,8 @@ use anyhow::{Context, Result, bail};
 use beatforce_app::{Beat, ProcessReport, SessionArgs, Tick, TickFollower};
 use beatforce_d2m2::D2m2;
 use beatforce_ipc::{
-    Channel, ConsoleCommand, ControllerState, HeartEstimate, ProcessKind, ProcessState, Subscriber,
-    SubscriberOptions,
+    Channel, ConsoleCommand, ControllerState, HeartEstimate, HeartbeatMonitor, ProcessKind,
+    ProcessState, Subscriber, SubscriberOptions,
 };
 use beatforce_sim::{contact_origin_m, tick_ns, tick_time_s};
 use clap::Parser;
@@ -96,6 +96,8 @@ struct Cli {
 struct ScreenFeeds {
     state: Subscriber<ControllerState>,
     estimate: Subscriber<HeartEstimate>,
+    /// The driver's heartbeats: whether the robot is enabled.
+    driver: HeartbeatMonitor,
 }
 
 fn run(cli: &Cli) -> Result<()> {
@@ -195,6 +197,11 @@ fn serve(
             state: session
                 .subscriber(Channel::ControllerOperatingState, SubscriberOptions::new())?,
             estimate: session.subscriber(Channel::HeartEstimate, SubscriberOptions::new())?,
+            driver: session.heartbeat_monitor(
+                ProcessKind::D2m2Driver,
+                beatforce_ipc::LIVENESS_DEADLINE_NS,
+                beatforce_ipc::monotonic_now_ns(),
+            )?,
         }),
         None => None,
     };
@@ -250,6 +257,10 @@ fn serve(
                     match f.estimate.receive_latest(now) {
                         Ok(Some(e)) => sh.store_estimate(&e),
                         Ok(None) => {}
+                        Err(e) => break Err(e.into()),
+                    }
+                    match f.driver.poll(now) {
+                        Ok(l) => sh.store_robot(l, f.driver.reported_state()),
                         Err(e) => break Err(e.into()),
                     }
                 }
