@@ -433,7 +433,9 @@ impl Recording {
     }
 
     fn read_from(src: &mut dyn Read, shown: &str) -> Result<Recording, RecordingError> {
-        let mut reader = LinearReader::new_with_options(reader_options().with_emit_chunks(false));
+        // Chunks are taken whole and decoded by `recover::read_chunk`, which
+        // checks their records' lengths first (an upstream overflow).
+        let mut reader = LinearReader::new_with_options(reader_options().with_emit_chunks(true));
         let mut dec = Decoder::new(shown);
         while let Some(event) = reader.next_event() {
             match event.map_err(|e| dec.mcap_err(one_line(e)))? {
@@ -447,6 +449,10 @@ impl Recording {
                     })?;
                     reader.notify_read(got);
                 }
+                LinearReadEvent::Record {
+                    opcode: recover::OP_CHUNK,
+                    data,
+                } => recover::read_chunk(&mut dec, data)?,
                 LinearReadEvent::Record { opcode, data } => dec.record(opcode, data)?,
             }
         }

@@ -15,7 +15,7 @@ use std::io::Read;
 use std::path::Path;
 
 /// The opcode of an MCAP chunk record.
-const OP_CHUNK: u8 = 0x06;
+pub(crate) const OP_CHUNK: u8 = 0x06;
 /// Bytes before a record's body: opcode (1) and length (8).
 const RECORD_HEAD: u64 = 9;
 /// The MCAP start magic's length.
@@ -101,8 +101,13 @@ impl Recording {
     }
 }
 
-/// Decodes one whole chunk record (`opcode`, `body`) into `dec`.
-fn read_chunk(dec: &mut Decoder<'_>, body: &[u8]) -> Result<(), RecordingError> {
+/// Decodes one whole chunk record's `body` into `dec` (both readers). Its
+/// records are first checked to lie inside it: the `mcap` crate's (0.26)
+/// linear reader subtracts each record's length from what is left of an
+/// uncompressed chunk unchecked (see
+/// `beatforce_heart::mcap_io::check_chunk_records`).
+pub(crate) fn read_chunk(dec: &mut Decoder<'_>, body: &[u8]) -> Result<(), RecordingError> {
+    beatforce_heart::mcap_io::check_chunk_records(body).map_err(|e| dec.mcap_err(e))?;
     let mut head = [0u8; RECORD_HEAD as usize];
     head[0] = OP_CHUNK;
     head[1..].copy_from_slice(&(body.len() as u64).to_le_bytes());

@@ -286,6 +286,59 @@ fn every_truncation_is_an_error() {
     assert!(e.contains("none.mcap: cannot open"), "{e}");
 }
 
+/// Found by `fuzz/fuzz_targets/recording_mcap.rs` (its seed
+/// `regression-record-overruns-uncompressed-chunk.mcap`): a record longer
+/// than what is left of its uncompressed chunk made the `mcap` crate's
+/// reader subtract past zero (a panic with overflow checks on, a wrapped
+/// count and a later, unrelated error without). Both readers now refuse
+/// the chunk by name before reading it.
+#[test]
+fn a_record_overrunning_its_uncompressed_chunk_is_an_error_not_an_overflow() {
+    let bytes = include_bytes!(
+        "../../../fuzz/corpus/recording_mcap/regression-record-overruns-uncompressed-chunk.mcap"
+    );
+    // The seed's chunk is cut short: the chunk is now read only once it is
+    // whole, so the file is a torn one.
+    let e = Recording::from_bytes(bytes, "f.mcap")
+        .unwrap_err()
+        .to_string();
+    assert_eq!(e, "f.mcap: MCAP: MCAP file ended in the middle of a record");
+    assert!(Recording::recover_from_bytes(bytes, "f.mcap").is_err());
+    // The same damage in a whole chunk: 4 bytes of records declared, a
+    // record of 9 + 16 bytes inside.
+    let mut chunk = vec![0u8; 28]; // start, end, uncompressed size, CRC
+    chunk.extend_from_slice(&0u32.to_le_bytes()); // compression: none
+    chunk.extend_from_slice(&4u64.to_le_bytes());
+    chunk.push(0x0d); // a metadata index record
+    chunk.extend_from_slice(&16u64.to_le_bytes());
+    chunk.extend_from_slice(&[0u8; 16]);
+    let mut whole = b"\x89MCAP0\r\n".to_vec();
+    whole.push(0x06);
+    whole.extend_from_slice(&(chunk.len() as u64).to_le_bytes());
+    whole.extend_from_slice(&chunk);
+    whole.extend_from_slice(b"\x89MCAP0\r\n");
+    let want = "f.mcap: MCAP: record 0x06: a record of the uncompressed chunk overruns it";
+    let e = Recording::from_bytes(&whole, "f.mcap")
+        .unwrap_err()
+        .to_string();
+    assert_eq!(e, want);
+    match Recording::recover_from_bytes(&whole, "f.mcap") {
+        Err(e) => assert!(e.to_string().contains("overruns it"), "{e}"),
+        Ok((_, report)) => panic!("recovered from a damaged first chunk: {report:?}"),
+    }
+    // The product's own files (zstd chunks) still read, strictly and
+    // recovered, with every chunk.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.mcap");
+    let recs: Vec<Recording> = (0..20).map(every_type).collect();
+    write_all(&path, &recs);
+    let strict = Recording::read(&path).unwrap();
+    let (recovered, report) = Recording::read_recovered(&path).unwrap();
+    assert!(report.complete, "{report:?}");
+    assert_eq!(strict.total_messages(), recovered.total_messages());
+    assert_eq!(strict.total_messages(), merged(&recs).total_messages());
+}
+
 /// An MCAP file with our channel for `channel` and raw JSON payloads.
 fn custom(channel: Channel, payloads: &[&str], with_meta: bool) -> Vec<u8> {
     let mut w = WriteOptions::new()

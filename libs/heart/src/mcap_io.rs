@@ -293,8 +293,11 @@ pub fn check_uncompressed_chunks(bytes: &[u8]) -> Result<(), String> {
     Ok(())
 }
 
-/// [`check_uncompressed_chunks`] for the chunk record `body`.
-fn check_chunk_records(body: &[u8]) -> Result<(), String> {
+/// [`check_uncompressed_chunks`] for one chunk record's `body` (after its
+/// opcode and length): for a reader that streams the file and holds one
+/// chunk at a time (the session reader), called before the chunk's records
+/// are read.
+pub fn check_chunk_records(body: &[u8]) -> Result<(), String> {
     let mut walk = Walk {
         opcode: op::CHUNK,
         rest: body,
