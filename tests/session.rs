@@ -215,6 +215,28 @@ fn sigint_stops_every_process_and_leaves_nothing_behind() {
         std::thread::sleep(Duration::from_millis(100));
     }
     std::thread::sleep(Duration::from_secs(1));
+    // SAF-NET-1: no process of the session (the supervisor included) holds
+    // a TCP, UDP or raw socket; iceoryx2 talks over shared memory and Unix
+    // sockets only.
+    let mut pids = session_pids(&prefix.0);
+    assert!(pids.len() >= 6, "the session's processes: {pids:?}");
+    pids.push(child.id());
+    // The check sees a socket when there is one: this test's own.
+    let probe = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let inet = inet_socket_inodes();
+    let own = socket_inodes(std::process::id());
+    assert!(
+        own.iter().any(|i| inet.contains(i)),
+        "the probe socket unseen"
+    );
+    drop(probe);
+    for pid in &pids {
+        let held: Vec<u64> = socket_inodes(*pid)
+            .into_iter()
+            .filter(|i| inet.contains(i))
+            .collect();
+        assert!(held.is_empty(), "pid {pid} holds network sockets {held:?}");
+    }
     let kill = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status()
@@ -233,6 +255,120 @@ fn sigint_stops_every_process_and_leaves_nothing_behind() {
     }
     assert!(s["control"]["steps"].as_u64().unwrap() > 100, "{s}");
     check_complete(&s, &prefix, &out);
+}
+
+/// SAF-DRV-1: the driver killed (SIGKILL) mid-session. Every other
+/// process notices that the ticks stopped and ends on its own, the session
+/// reports the driver's death and exits 1, the recording is finished and
+/// reads, and nothing of the prefix is left behind.
+#[test]
+fn saf_drv_1_a_killed_driver_ends_every_process_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("drv.mcap");
+    let prefix = TestPrefix::new("kd");
+    let child = Command::new(bin("beatforce"))
+        .args([
+            "session",
+            "--json",
+            "--duration",
+            "600",
+            "--prefix",
+            &prefix.0,
+        ])
+        .arg("--out")
+        .arg(&out)
+        .current_dir(workspace())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let end = Instant::now() + Duration::from_secs(60);
+    let driver = loop {
+        let found = session_pids(&prefix.0).into_iter().find(|pid| {
+            std::fs::read_to_string(format!("/proc/{pid}/comm"))
+                .is_ok_and(|c| c.trim() == "d2m2-driver")
+        });
+        if let Some(pid) = found {
+            break pid;
+        }
+        assert!(Instant::now() < end, "the driver never started");
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    std::thread::sleep(Duration::from_secs(1));
+    let kill = Command::new("kill")
+        .args(["-KILL", &driver.to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let o = child.wait_with_output().unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    let s: Value = serde_json::from_str(&stdout(&o)).expect("the summary");
+    for p in s["processes"].as_array().expect("processes") {
+        let pid = p["pid"].as_u64().unwrap();
+        assert!(!Path::new(&format!("/proc/{pid}")).exists(), "{p} runs");
+        if p["name"] == "d2m2-driver" {
+            assert_eq!(p["killed_by_signal"], 9, "{p}");
+        } else {
+            assert_eq!(p["exit_code"], 0, "{p}: ended on its own, cleanly");
+            assert_eq!(p["killed_by_signal"], Value::Null, "{p}");
+        }
+    }
+    assert!(err.contains("d2m2-driver"), "{err}");
+    assert_eq!(s["iceoryx2_leftovers"], 0, "{s}");
+    assert!(beatforce_files(&prefix.0).is_empty());
+    let rec = beatforce_recording::Recording::read(&out).expect("the recording reads");
+    assert!(rec.joint_states.len() > 100, "{}", rec.joint_states.len());
+}
+
+/// The pids of the processes started with `--prefix prefix`.
+fn session_pids(prefix: &str) -> Vec<u32> {
+    let Ok(procs) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    let flag = format!("--prefix\0{prefix}\0");
+    procs
+        .flatten()
+        .filter_map(|p| {
+            let pid: u32 = p.file_name().to_str()?.parse().ok()?;
+            let c = std::fs::read(p.path().join("cmdline")).ok()?;
+            String::from_utf8_lossy(&c).contains(&flag).then_some(pid)
+        })
+        .collect()
+}
+
+/// The inodes of the sockets process `pid` holds open.
+fn socket_inodes(pid: u32) -> Vec<u64> {
+    let Ok(fds) = std::fs::read_dir(format!("/proc/{pid}/fd")) else {
+        return Vec::new();
+    };
+    fds.flatten()
+        .filter_map(|fd| {
+            let link = std::fs::read_link(fd.path()).ok()?;
+            let link = link.to_str()?;
+            link.strip_prefix("socket:[")?
+                .strip_suffix(']')?
+                .parse()
+                .ok()
+        })
+        .collect()
+}
+
+/// The inodes of every TCP, UDP and raw socket of this network namespace
+/// (`/proc/net/{tcp,udp,raw}{,6}`: the inode is the tenth column).
+fn inet_socket_inodes() -> BTreeSet<u64> {
+    let mut inodes = BTreeSet::new();
+    for table in ["tcp", "tcp6", "udp", "udp6", "raw", "raw6"] {
+        let Ok(text) = std::fs::read_to_string(format!("/proc/net/{table}")) else {
+            continue;
+        };
+        for line in text.lines().skip(1) {
+            if let Some(i) = line.split_whitespace().nth(9).and_then(|v| v.parse().ok()) {
+                inodes.insert(i);
+            }
+        }
+    }
+    inodes
 }
 
 /// Whether the d2m2-driver of `prefix` has started (its process exists).

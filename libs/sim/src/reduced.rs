@@ -1415,13 +1415,23 @@ mod tests {
             sc.controller.gamma_n_per_m = sc.tissue.gamma_n_per_m * gr;
             sc.controller.beta_n_s_per_m = sc.tissue.beta_n_s_per_m * br;
             sc.controller.alpha_s = sc.tissue.alpha_s * ar;
-            let table = ScenarioTable::new(&sc, None, 1);
             let opts = SweepRunOptions { trace_every: 1, heart_delay_ticks: 0 };
             for law in ["paper", "kb-dob"] {
                 sc.controller.law = law.into();
+                let settings = build_controller(&sc, &robot()).unwrap().config().laws[0].settings().to_owned();
+                // Long enough for the slowest closed-loop mode to decay by
+                // e^-12 (< 1e-5 of the step): the paper's law is slow near
+                // its stability edge (under-estimated γ and α: a 6 s run
+                // left a 2.3e-3 error at (0.7, 1.24, 0.7), tissue γ × 0.5).
+                let kind = beatforce_control::LawKind::from_name(law).unwrap();
+                let abscissa = beatforce_control::analysis::spectral_abscissa(kind, &sc.tissue_params(), &settings);
+                prop_assert!(abscissa < 0.0, "{} unstable: {}", law, abscissa);
+                let settle_s = 12.0 / -abscissa;
+                proptest::prop_assume!(settle_s <= 120.0, "too slow to settle in a test: {}", settle_s);
+                sc.duration_s = settle_s.max(6.0);
+                let table = ScenarioTable::new(&sc, None, 1);
                 let red = reduced_sim(&sc);
                 let r = red.run(&table, &opts).unwrap();
-                let settings = build_controller(&sc, &robot()).unwrap().config().laws[0].settings().to_owned();
                 let want = if law == "paper" {
                     beatforce_control::analysis::paper_steady_state_force_n(&sc.tissue_params(), &settings, fd)
                 } else {
