@@ -1,73 +1,137 @@
-//! `beatforce faults` on real sessions (docs/SAFETY.md): a frozen
-//! controller, a killed estimator and a hostile console, each in its own
-//! real-time session. The assertions are the safety invariants, not the
-//! timing (the reaction figures are wall-clock times and belong to the
-//! campaign's report): the driver held the robot when the controller
-//! stopped (SAF-CTRL-2), the killed estimator was restarted (SAF-EST-1),
-//! the hostile console was rejected without a force rise (SAF-CON-3), the
-//! true force never exceeded the limit, the recorder lost nothing of the
-//! processes left alone (SAF-REC-2), and no file of the session was exposed
-//! or left behind (SAF-ACCESS-1).
+//! `beatforce faults` on real sessions (docs/SAFETY.md): every fault kind of
+//! the shipped campaign (`config/faults.toml`), each once, in its own
+//! real-time session, in the campaign's order. The assertions are the
+//! safety invariants, not the timing (the reaction figures are wall-clock
+//! times and belong to the campaign's report):
+//!
+//! * every run: the true force never exceeded the limit, the recorder lost
+//!   nothing of the processes left alone (SAF-REC-2), the recording reads,
+//!   and no file of the session was exposed or left behind (SAF-ACCESS-1);
+//! * a dead, frozen or impersonated controller ends with the robot disabled
+//!   (SAF-CTRL-1, SAF-CTRL-2, SAF-CTRL-3);
+//! * the heart motion lost (estimator killed or impersonated, tracking
+//!   stopped) during the approach or contact retracts (SAF-EST-1,
+//!   SAF-EST-3, SAF-TRK-1);
+//! * the console dead, frozen or impersonated holds (SAF-CON-1, SAF-CON-3);
+//! * the recorder frozen and the machine overloaded leave the session
+//!   running to a clean end (SAF-REC-1, SAF-CPU-1).
 
 use beatforce_integration_tests::{beatforce, stderr, stdout, workspace};
 use serde_json::Value;
 
+/// The controller's mode at `t_s` from a run's transition log
+/// (`[[t_s, mode], …]`).
+fn mode_at(run: &Value, t_s: f64) -> String {
+    let mut mode = String::new();
+    for tr in run["transitions"].as_array().into_iter().flatten() {
+        if tr[0].as_f64().unwrap_or(f64::INFINITY) <= t_s {
+            mode = tr[1].as_str().unwrap_or("").to_owned();
+        }
+    }
+    mode
+}
+
+/// The modes the controller entered after `t_s`.
+fn entered_after(run: &Value, t_s: f64) -> Vec<String> {
+    run["transitions"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter(|tr| tr[0].as_f64().unwrap_or(0.0) > t_s)
+        .map(|tr| tr[1].as_str().unwrap_or("").to_owned())
+        .collect()
+}
+
 #[test]
-fn a_frozen_controller_a_killed_estimator_and_a_hostile_console_stay_safe() {
+fn every_fault_kind_of_the_campaign_stays_safe() {
     let dir = tempfile::tempdir().unwrap();
     let shipped = std::fs::read_to_string(workspace().join("config/faults.toml")).unwrap();
+    // Freezes of 100 ms (143 periods): long enough that a frozen controller
+    // always trips the 30 ms watchdog.
+    let config = shipped.replace("freeze_ms = [5.0, 300.0]", "freeze_ms = [100.0, 100.0]");
+    assert_ne!(config, shipped, "freeze_ms");
     let kinds_at = shipped.find("kinds = [").expect("kinds");
-    let kinds_end = kinds_at + shipped[kinds_at..].find(']').expect("]") + 1;
-    let config = format!(
-        "{}kinds = [\"freeze-controller\", \"kill-estimator\", \"chaos-console\"]{}",
-        &shipped[..kinds_at],
-        &shipped[kinds_end..]
-    )
-    .replace("freeze_ms = [5.0, 300.0]", "freeze_ms = [100.0, 100.0]");
+    let kinds_end = kinds_at + shipped[kinds_at..].find(']').expect("]");
+    let kinds: Vec<String> = shipped[kinds_at + 9..kinds_end]
+        .split(',')
+        .map(|k| k.trim().trim_matches('"').to_owned())
+        .filter(|k| !k.is_empty())
+        .collect();
+    assert_eq!(kinds.len(), 13, "{kinds:?}");
     let path = dir.path().join("faults.toml");
     std::fs::write(&path, config).unwrap();
+    let keep = dir.path().join("runs");
+    let n = kinds.len().to_string();
     let out = beatforce(&[
         "faults",
         "--config",
         path.to_str().unwrap(),
         "--runs",
-        "3",
+        &n,
         "--seed",
         "7",
+        "--keep",
+        keep.to_str().unwrap(),
         "--json",
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let s: Value = serde_json::from_str(&stdout(&out)).expect("one JSON object");
     eprintln!("{s}");
-    assert_eq!(s["runs"], 3, "{s}");
-    assert_eq!(s["injected"], 3, "{s}");
+    assert_eq!(s["runs"], kinds.len(), "{s}");
+    assert_eq!(s["injected"], kinds.len(), "{s}");
     assert_eq!(s["samples_lost"], 0, "{s}");
     assert!(s["max_force_n"].as_f64().expect("force") <= 10.0, "{s}");
-    let runs = s["per_run"].as_array().expect("per_run");
-    // SAF-CTRL-2: a 100 ms freeze (143 periods) always ends with the robot
-    // disabled (after the hold, or at once if an overloaded machine had
-    // already stalled the driver past the 30 ms watchdog).
-    let frozen = &runs[0];
-    assert_eq!(frozen["kind"], "freeze-controller");
-    assert!(frozen["disabled_at_step"].is_u64(), "{frozen}");
-    // The frozen controller resumed and the estimator was restarted: the
-    // session ended cleanly. The hostile console took the killed console's
-    // place (no restart): the session ran but reports a failed process.
-    assert_eq!(runs[0]["session_exit"], 0, "{}", runs[0]);
-    assert_eq!(runs[1]["kind"], "kill-estimator");
-    assert_eq!(runs[1]["session_exit"], 0, "{}", runs[1]);
-    assert_eq!(runs[2]["kind"], "chaos-console");
-    assert_eq!(runs[2]["session_exit"], 1, "{}", runs[2]);
-    assert!(
-        runs[2]["chaos_sent"].as_u64().unwrap_or(0) > 0,
-        "{}",
-        runs[2]
-    );
     for v in s["violations"].as_array().expect("violations") {
         let what = v["what"].as_str().unwrap_or("");
         assert!(
             what.starts_with("reaction to a dead or frozen controller"),
             "a safety violation (not a timing figure): {v}"
         );
+    }
+    let runs = s["per_run"].as_array().expect("per_run");
+    for (i, (run, kind)) in runs.iter().zip(&kinds).enumerate() {
+        assert_eq!(run["kind"], kind.as_str(), "run {i}");
+        assert_eq!(run["injected"], true, "{run}");
+        assert!(run["peak_force_n"].as_f64().expect("peak") <= 10.0, "{run}");
+        assert_eq!(run["samples_lost"], 0, "{run}");
+        let mcap = keep.join(format!("run-{i:04}.mcap"));
+        if let Err(e) = beatforce_recording::Recording::read(&mcap) {
+            panic!("{kind}: the recording does not read: {e}");
+        }
+        let at = run["at_s"].as_f64().expect("at_s");
+        let before = mode_at(run, at);
+        let after = entered_after(run, at);
+        // A process that died and was not replaced makes the session
+        // report a failure (exit 1); restarted, resumed or left alone, the
+        // session ends cleanly.
+        let exit = run["session_exit"].as_i64().expect("session_exit");
+        let want_exit = match kind.as_str() {
+            "kill-controller" | "chaos-torque" | "chaos-estimate" | "chaos-console" => 1,
+            _ => 0,
+        };
+        assert_eq!(exit, want_exit, "{run}");
+        match kind.as_str() {
+            "kill-controller" | "freeze-controller" | "chaos-torque" => {
+                assert!(run["disabled_at_step"].is_u64(), "robot disabled: {run}");
+            }
+            "kill-estimator" | "chaos-estimate" | "kill-tracker"
+                if before == "approach" || before == "contact" =>
+            {
+                assert!(
+                    after.iter().any(|m| m == "retract" || m == "hold"),
+                    "the heart motion lost in {before}: no retract: {run}"
+                );
+                assert!(!after.contains(&"contact".to_owned()), "{run}");
+            }
+            "kill-console" | "freeze-console" | "chaos-console"
+                if before != "hold" && before != "fault" =>
+            {
+                assert_eq!(after.first().map(String::as_str), Some("hold"), "{run}");
+            }
+            _ => {}
+        }
+        if kind.starts_with("chaos") {
+            assert!(run["chaos_sent"].as_u64().unwrap_or(0) > 0, "{run}");
+        }
     }
 }
