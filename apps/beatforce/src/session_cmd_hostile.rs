@@ -5,6 +5,7 @@
 //! proptest instead (docs/FUZZING.md).
 
 use super::SessionFile;
+use beatforce_testkit::hostile;
 use proptest::prelude::*;
 
 const SHIPPED: &str = include_str!("../../../config/session.toml");
@@ -18,22 +19,6 @@ fn check(text: &str) {
     }
 }
 
-/// `edits` applied to the characters of `text`: (where, what, piece) with
-/// what = 0 insert, 1 delete as many characters as `piece` has, 2 replace.
-fn edited(text: &str, edits: &[(prop::sample::Index, u8, String)]) -> String {
-    let mut chars: Vec<char> = text.chars().collect();
-    for (at, what, piece) in edits {
-        let i = at.index(chars.len() + 1);
-        let n = piece.chars().count().min(chars.len() - i);
-        match what {
-            0 => drop(chars.splice(i..i, piece.chars())),
-            1 => drop(chars.drain(i..i + n)),
-            _ => drop(chars.splice(i..i + n, piece.chars())),
-        }
-    }
-    chars.into_iter().collect()
-}
-
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(4096))]
 
@@ -44,11 +29,8 @@ proptest! {
 
     #[test]
     fn edits_of_the_shipped_file_are_a_session_file_or_one_line(
-        edits in prop::collection::vec(
-            (any::<prop::sample::Index>(), 0u8..3, "[-+.0-9a-z_=\\[\\]{}\"'#, \n]{0,12}"),
-            1..8,
-        )
+        edits in hostile::edits()
     ) {
-        check(&edited(SHIPPED, &edits));
+        check(&hostile::edited(SHIPPED, &edits));
     }
 }

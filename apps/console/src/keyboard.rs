@@ -657,27 +657,10 @@ fn draw(f: &mut Frame, sh: &Shared, s: &Surgeon, info: &ScreenInfo) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::alloc::{GlobalAlloc, Layout as AllocLayout, System};
-    use std::cell::Cell;
+    use beatforce_testkit::{CountingAllocator, measured};
 
-    struct Counting;
-    thread_local! {
-        static ALLOCS: Cell<u64> = const { Cell::new(0) };
-    }
-    // SAFETY: forwards to the system allocator; only counts.
-    unsafe impl GlobalAlloc for Counting {
-        unsafe fn alloc(&self, l: AllocLayout) -> *mut u8 {
-            ALLOCS.with(|c| c.set(c.get() + 1));
-            // SAFETY: the caller's contract, forwarded.
-            unsafe { System.alloc(l) }
-        }
-        unsafe fn dealloc(&self, p: *mut u8, l: AllocLayout) {
-            // SAFETY: the caller's contract, forwarded.
-            unsafe { System.dealloc(p, l) }
-        }
-    }
     #[global_allocator]
-    static A: Counting = Counting;
+    static GLOBAL: CountingAllocator = CountingAllocator;
 
     fn settings() -> KeyboardSettings {
         KeyboardSettings::default()
@@ -736,17 +719,18 @@ mod tests {
         }
         u.apply(Key::ForceUp, &s);
         shared.store_request(&u);
-        let before = ALLOCS.with(Cell::get);
         let mut prev = origin;
         let mut max_step = 0.0f64;
-        let mut last = kb.command(0.0);
-        for n in 1..5000 {
-            last = kb.command(n as f64 * h);
-            max_step = max_step.max((last.tip_setpoint_m[0] - prev[0]).abs());
-            prev = last.tip_setpoint_m;
-        }
-        let after = ALLOCS.with(Cell::get);
-        assert_eq!(after - before, 0, "allocations in 5000 ticks");
+        let (last, ops) = measured(|| {
+            let mut last = kb.command(0.0);
+            for n in 1..5000 {
+                last = kb.command(n as f64 * h);
+                max_step = max_step.max((last.tip_setpoint_m[0] - prev[0]).abs());
+                prev = last.tip_setpoint_m;
+            }
+            last
+        });
+        assert_eq!(ops, 0, "heap operations in 5000 ticks");
         assert!((last.tip_setpoint_m[0] - 0.110).abs() < 1e-9, "{last:?}");
         assert!(max_step <= s.max_velocity_m_s * h * 1.0001, "{max_step}");
         assert_eq!(last.desired_force_n[s.normal_axis], 0.5);

@@ -22,67 +22,13 @@ use super::*;
 use beatforce_app::Tick;
 use beatforce_estimate::ESTIMATOR_NAMES;
 use beatforce_ipc::HeartTruth;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-/// Counts the heap operations of a thread while it is measuring.
-struct Counting;
-
-thread_local! {
-    /// Set between the markers, on the measuring thread only.
-    static MEASURING: Cell<bool> = const { Cell::new(false) };
-    /// Heap operations of this thread while `MEASURING`.
-    static HEAP_OPERATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn count() {
-    if MEASURING.try_with(Cell::get).unwrap_or(false) {
-        let _ = HEAP_OPERATIONS.try_with(|n| n.set(n.get() + 1));
-    }
-}
-
-// SAFETY: every method forwards to `System` unchanged; counting touches only
-// const-initialised thread-local `Cell`s (no allocation, no destructor).
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        // SAFETY: the caller upholds `GlobalAlloc::alloc`'s contract.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        count();
-        // SAFETY: as above.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        // SAFETY: as above.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        count();
-        // SAFETY: as above.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
+use beatforce_testkit::{CountingAllocator, measured};
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-/// Runs `f` between the markers; its result and the heap operations this
-/// thread made meanwhile.
-fn measured<R>(f: impl FnOnce() -> R) -> (R, u64) {
-    let before = HEAP_OPERATIONS.with(Cell::get);
-    MEASURING.with(|m| m.set(true));
-    let r = f();
-    MEASURING.with(|m| m.set(false));
-    (r, HEAP_OPERATIONS.with(Cell::get) - before)
-}
+static GLOBAL: CountingAllocator = CountingAllocator;
 
 /// A session prefix of one test; its iceoryx2 files go when dropped.
 struct Prefix(String);

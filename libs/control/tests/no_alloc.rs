@@ -8,38 +8,11 @@ use beatforce_control::{
 };
 use beatforce_d2m2::{D2m2, PostureGains, Vector3};
 use beatforce_tissue::KelvinBoltzmannParams;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 
-struct Counting;
-
-thread_local! {
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-    static COUNT: Cell<usize> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.with(Cell::get) {
-            COUNT.with(|c| c.set(c.get() + 1));
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
+use beatforce_testkit::{CountingAllocator, measured};
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn allocations_during(f: impl FnOnce()) -> usize {
-    COUNT.with(|c| c.set(0));
-    COUNTING.with(|c| c.set(true));
-    f();
-    COUNTING.with(|c| c.set(false));
-    COUNT.with(Cell::get)
-}
+static GLOBAL: CountingAllocator = CountingAllocator;
 
 #[test]
 fn controller_step_allocates_nothing_for_any_law() {
@@ -63,7 +36,7 @@ fn controller_step_allocates_nothing_for_any_law() {
         let q = robot.home_rad();
         let origin = robot.tip_position(&q);
         let mut sum = 0.0;
-        let n = allocations_during(|| {
+        let ((), n) = measured(|| {
             for i in 0..5000 {
                 let t = i as f64 * 0.7e-3;
                 let input = ControllerInput {
@@ -119,7 +92,7 @@ fn hybrid_step_allocates_nothing_through_every_mode() {
     let q = robot.home_rad();
     let origin = robot.tip_position(&q);
     let mut seen = [false; 4];
-    let n = allocations_during(|| {
+    let ((), n) = measured(|| {
         for i in 0..8000 {
             let t = i as f64 * 0.7e-3;
             // Free, Approach, Contact (force on z pushes the tool up:

@@ -2,34 +2,9 @@
 //! them every 0.7 ms. A counting global allocator (this test binary only)
 //! checks it.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use beatforce_d2m2::{D2m2, PostureGains, Vector3, Vector5};
 
-struct CountingAllocator;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-// SAFETY: forwards to the system allocator; only counts calls.
-unsafe impl GlobalAlloc for CountingAllocator {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+use beatforce_testkit::{CountingAllocator, measured};
 
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;
@@ -87,16 +62,11 @@ fn per_step_functions_do_not_allocate() {
     let q = robot.home_rad() + Vector5::new(0.05, -0.1, 0.1, 0.2, -0.1);
     let qd = Vector5::new(0.3, -0.2, 0.5, 1.0, -0.7);
     let mut checksum = control_step(&robot, &q, &qd); // warm-up
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
-    for k in 0..100 {
-        checksum += control_step(&robot, &(q * (1.0 + 1e-3 * f64::from(k))), &qd);
-    }
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    let ((), ops) = measured(|| {
+        for k in 0..100 {
+            checksum += control_step(&robot, &(q * (1.0 + 1e-3 * f64::from(k))), &qd);
+        }
+    });
     assert!(checksum.is_finite());
-    assert_eq!(
-        after - before,
-        0,
-        "{} heap allocations in 100 control steps",
-        after - before
-    );
+    assert_eq!(ops, 0, "{ops} heap operations in 100 control steps");
 }

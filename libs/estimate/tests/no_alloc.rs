@@ -3,8 +3,6 @@
 //! initialisation, tracking, outliers, invalid samples and a tracking stop
 //! while a counting global allocator watches this thread.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::hint::black_box;
 
 use beatforce_estimate::{
@@ -12,62 +10,10 @@ use beatforce_estimate::{
 };
 use nalgebra::Vector3;
 
-/// Counts the heap operations of a thread while it is measuring.
-struct Counting;
-
-thread_local! {
-    /// Set between the markers, on the measuring thread only.
-    static MEASURING: Cell<bool> = const { Cell::new(false) };
-    /// Heap operations of this thread while `MEASURING`.
-    static HEAP_OPERATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn count() {
-    if MEASURING.try_with(Cell::get).unwrap_or(false) {
-        let _ = HEAP_OPERATIONS.try_with(|n| n.set(n.get() + 1));
-    }
-}
-
-// SAFETY: every method forwards to `System` unchanged; counting touches only
-// const-initialised thread-local `Cell`s (no allocation, no destructor).
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        // SAFETY: the caller upholds `GlobalAlloc::alloc`'s contract.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        count();
-        // SAFETY: as above.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        // SAFETY: as above.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        count();
-        // SAFETY: as above.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
+use beatforce_testkit::{CountingAllocator, measured};
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-/// Runs `f` between the two markers and returns the heap operations this
-/// thread made meanwhile.
-fn heap_operations_during(f: impl FnOnce()) -> usize {
-    let before = HEAP_OPERATIONS.with(Cell::get);
-    MEASURING.with(|m| m.set(true)); // marker: start
-    f();
-    MEASURING.with(|m| m.set(false)); // marker: stop
-    HEAP_OPERATIONS.with(Cell::get) - before
-}
+static GLOBAL: CountingAllocator = CountingAllocator;
 
 /// 25 frames/s, 50 ms late, of a 1.4 Hz three-harmonic beat plus a slow
 /// drift, with deterministic noise, an outlier every 41 frames, a NaN and
@@ -143,7 +89,7 @@ fn per_step_methods_never_allocate() {
         let estimator = estimator_by_name(name, &config).unwrap();
         let mut state = estimator.initial_state();
         let mut checksum = 0.0;
-        let ops = heap_operations_during(|| {
+        let ((), ops) = measured(|| {
             checksum = run(&estimator, &mut state, &samples);
         });
         assert!(checksum.is_finite(), "{name}");
@@ -153,7 +99,7 @@ fn per_step_methods_never_allocate() {
     // The concrete type as well, and the initialisation really happened.
     let estimator = FourierEkf::new(&config).unwrap();
     let mut state = estimator.initial_state();
-    let ops = heap_operations_during(|| {
+    let ((), ops) = measured(|| {
         black_box(run(&estimator, &mut state, &samples));
     });
     assert_eq!(ops, 0);
@@ -164,7 +110,7 @@ fn per_step_methods_never_allocate() {
 
 #[test]
 fn the_counter_sees_allocations() {
-    let ops = heap_operations_during(|| {
+    let ((), ops) = measured(|| {
         black_box(vec![1u8; 64]);
     });
     assert!(ops >= 1, "the counting allocator must see a Vec");
