@@ -13,7 +13,7 @@ use beatforce_integration_tests::{
 use serde_json::Value;
 use std::collections::BTreeSet;
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 const RECORDING: &str = "recordings/heart-synthetic-72bpm.mcap";
@@ -192,28 +192,9 @@ fn sigint_stops_every_process_and_leaves_nothing_behind() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("int.mcap");
     let prefix = TestPrefix::new("si");
-    let child = Command::new(bin("beatforce"))
-        .args([
-            "session",
-            "--json",
-            "--duration",
-            "600",
-            "--prefix",
-            &prefix.0,
-        ])
-        .arg("--out")
-        .arg(&out)
-        .current_dir(workspace())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = spawn_long_session(&prefix, &out);
     // Wait until the driver runs (the recorder has then been writing).
-    let end = Instant::now() + Duration::from_secs(60);
-    while !driver_running(&prefix.0) {
-        assert!(Instant::now() < end, "the session never started");
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    wait_for_driver(&prefix.0);
     std::thread::sleep(Duration::from_secs(1));
     // SAF-NET-1: no process of the session (the supervisor included) holds
     // a TCP, UDP or raw socket; iceoryx2 talks over shared memory and Unix
@@ -266,34 +247,8 @@ fn saf_drv_1_a_killed_driver_ends_every_process_cleanly() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("drv.mcap");
     let prefix = TestPrefix::new("kd");
-    let child = Command::new(bin("beatforce"))
-        .args([
-            "session",
-            "--json",
-            "--duration",
-            "600",
-            "--prefix",
-            &prefix.0,
-        ])
-        .arg("--out")
-        .arg(&out)
-        .current_dir(workspace())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let end = Instant::now() + Duration::from_secs(60);
-    let driver = loop {
-        let found = session_pids(&prefix.0).into_iter().find(|pid| {
-            std::fs::read_to_string(format!("/proc/{pid}/comm"))
-                .is_ok_and(|c| c.trim() == "d2m2-driver")
-        });
-        if let Some(pid) = found {
-            break pid;
-        }
-        assert!(Instant::now() < end, "the driver never started");
-        std::thread::sleep(Duration::from_millis(100));
-    };
+    let child = spawn_long_session(&prefix, &out);
+    let driver = wait_for_driver(&prefix.0);
     std::thread::sleep(Duration::from_secs(1));
     let kill = Command::new("kill")
         .args(["-KILL", &driver.to_string()])
@@ -371,15 +326,39 @@ fn inet_socket_inodes() -> BTreeSet<u64> {
     inodes
 }
 
-/// Whether the d2m2-driver of `prefix` has started (its process exists).
-fn driver_running(prefix: &str) -> bool {
-    let Ok(procs) = std::fs::read_dir("/proc") else {
-        return false;
-    };
-    procs.flatten().any(|p| {
-        std::fs::read(p.path().join("cmdline")).is_ok_and(|c| {
-            let c = String::from_utf8_lossy(&c);
-            c.contains("d2m2-driver") && c.contains(prefix)
-        })
-    })
+/// A real-time session of the shipped defaults that runs until stopped,
+/// its summary (`--json`) and log piped.
+fn spawn_long_session(prefix: &TestPrefix, out: &Path) -> Child {
+    Command::new(bin("beatforce"))
+        .args([
+            "session",
+            "--json",
+            "--duration",
+            "600",
+            "--prefix",
+            &prefix.0,
+        ])
+        .arg("--out")
+        .arg(out)
+        .current_dir(workspace())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Waits (at most 60 s) until the d2m2-driver of `prefix` runs; its pid.
+fn wait_for_driver(prefix: &str) -> u32 {
+    let end = Instant::now() + Duration::from_secs(60);
+    loop {
+        let found = session_pids(prefix).into_iter().find(|pid| {
+            std::fs::read_to_string(format!("/proc/{pid}/comm"))
+                .is_ok_and(|c| c.trim() == "d2m2-driver")
+        });
+        if let Some(pid) = found {
+            return pid;
+        }
+        assert!(Instant::now() < end, "the session never started");
+        std::thread::sleep(Duration::from_millis(100));
+    }
 }
