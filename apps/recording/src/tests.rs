@@ -339,6 +339,24 @@ fn a_record_overrunning_its_uncompressed_chunk_is_an_error_not_an_overflow() {
     assert_eq!(strict.total_messages(), merged(&recs).total_messages());
 }
 
+/// Found by `fuzz/fuzz_targets/recording_mcap.rs` (seed
+/// `regression-attachment-without-room-for-its-crc.mcap`): an attachment
+/// record whose data length is followed by fewer than 4 bytes made
+/// `mcap::parse_record` slice out of bounds (a panic in every build).
+#[test]
+fn an_attachment_without_room_for_its_crc_is_an_error_not_a_panic() {
+    let bytes = include_bytes!(
+        "../../../fuzz/corpus/recording_mcap/regression-attachment-without-room-for-its-crc.mcap"
+    );
+    let e = Recording::from_bytes(bytes, "f.mcap").unwrap_err().to_string();
+    assert!(e.starts_with("f.mcap: MCAP: record 0x09: "), "{e}");
+    assert!(!e.contains('\n'), "{e}");
+    match Recording::recover_from_bytes(bytes, "f.mcap") {
+        Err(e) => assert!(!e.to_string().contains('\n'), "{e}"),
+        Ok((_, report)) => assert!(!report.complete, "{report:?}"),
+    }
+}
+
 /// An MCAP file with our channel for `channel` and raw JSON payloads.
 fn custom(channel: Channel, payloads: &[&str], with_meta: bool) -> Vec<u8> {
     let mut w = WriteOptions::new()

@@ -242,7 +242,14 @@ pub fn check_record_lengths(opcode: u8, body: &[u8]) -> Result<(), String> {
         op::ATTACHMENT => {
             walk.skip(16)?; // log time, create time
             walk.string()?; // name
-            walk.string() // media type
+            walk.string()?; // media type
+            // The data and the CRC after it: mcap (0.26) slices the CRC's 4
+            // bytes off the record's end before it checks the data's
+            // length, a panic when fewer than 4 bytes follow the length
+            // (found by `fuzz/fuzz_targets/recording_mcap.rs`).
+            let n = walk.length_u64()?;
+            walk.skip(n)?; // data
+            walk.skip(4) // CRC
         }
         op::ATTACHMENT_INDEX => {
             walk.skip(40)?; // offset, length, log time, create time, size
@@ -352,6 +359,14 @@ impl Walk<'_> {
         };
         self.rest = rest;
         Ok(u32::from_le_bytes(*n) as usize)
+    }
+
+    fn length_u64(&mut self) -> Result<usize, String> {
+        let Some((n, rest)) = self.rest.split_first_chunk::<8>() else {
+            return Err(format!("record 0x{:02x}: truncated", self.opcode));
+        };
+        self.rest = rest;
+        Ok(usize::try_from(u64::from_le_bytes(*n)).unwrap_or(usize::MAX))
     }
 
     fn string(&mut self) -> Result<(), String> {
@@ -489,6 +504,43 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn an_attachment_without_room_for_its_crc_is_an_error_not_a_panic() {
+        // Found by fuzz/fuzz_targets/recording_mcap.rs: mcap (0.26) sliced
+        // `body[header_len..len - 4]` of an attachment whose data length
+        // was followed by fewer than 4 bytes (a slice-index panic in every
+        // build).
+        let mut body = vec![0u8; 16]; // log time, create time
+        body.extend_from_slice(&1u32.to_le_bytes());
+        body.push(b'a'); // name
+        body.extend_from_slice(&0u32.to_le_bytes()); // media type
+        body.extend_from_slice(&3u64.to_le_bytes());
+        body.extend_from_slice(b"xyz"); // data
+        body.extend_from_slice(&0u32.to_le_bytes()); // CRC
+        assert_eq!(check_record_lengths(op::ATTACHMENT, &body), Ok(()));
+        for cut in 0..body.len() {
+            assert!(
+                check_record_lengths(op::ATTACHMENT, &body[..cut]).is_err(),
+                "cut at {cut}"
+            );
+        }
+        // A data length past the record, and the crash's shape: the length
+        // and then nothing.
+        let mut long = body.clone();
+        long[25..33].copy_from_slice(&u64::MAX.to_le_bytes()); // the data length
+        assert!(check_record_lengths(op::ATTACHMENT, &long).is_err());
+        let mut bytes = b"\x89MCAP0\r\n".to_vec();
+        bytes.push(op::ATTACHMENT);
+        bytes.extend_from_slice(&33u64.to_le_bytes());
+        bytes.extend_from_slice(&body[..33]);
+        bytes.extend_from_slice(b"\x89MCAP0\r\n");
+        let err = HeartTrack::from_mcap(&bytes).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "not a readable MCAP file: record 0x09: a field of 3 bytes overruns the record (0 bytes left)"
+        );
     }
 
     #[test]
