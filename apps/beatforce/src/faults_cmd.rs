@@ -19,14 +19,19 @@
 //! take the dead one's place (every channel allows one publisher).
 //!
 //! What is measured, per run: the largest *true* contact force (the
-//! driver's plant truth), the longest time from the controller's last
-//! command to the driver's hold (`hold_reaction_ms_max`), samples lost by
+//! driver's plant truth), the time from the fault to the driver's first
+//! tick on the hold torque or its disable, whichever comes first
+//! (`reaction_ms`; both instants CLOCK_MONOTONIC), the longest time from
+//! the controller's last command to a hold (`hold_reaction_ms_max`: up to
+//! a period longer, the command preceding the fault), samples lost by
 //! the recorder on the channels of processes that were not faulted
 //! (published − recorded), the recording's readability, the session's
 //! files (none readable or writable by group or others while it runs, none
 //! left after). A violation is a true force above `force_limit_n`, a
 //! controller fault without a hold or with a reaction above
-//! `max_reaction_ms`, a lost sample, an unreadable recording, an exposed or
+//! `max_reaction_ms` (unless the robot was already disabled before the
+//! fault: `disabled_before_fault`, counted in `runs_disabled_before_fault`,
+//! the watchdog's answer to a stall of the machine), a lost sample, an unreadable recording, an exposed or
 //! leftover file, or a session that could not run.
 //!
 //! Deterministic choice of instants and parameters for a `--seed`; the
@@ -200,6 +205,9 @@ struct Plan {
 #[derive(Debug, Default)]
 struct Injected {
     done: bool,
+    /// CLOCK_MONOTONIC instant of the fault (the signal, the chaos
+    /// publisher's kill, the overload's start), ns.
+    at_ns: u64,
     note: String,
     exposed: Vec<String>,
     chaos_sent: u64,
@@ -334,6 +342,7 @@ fn inject(plan: &Plan, prefix: &str, cfg: &FaultsFile) -> Result<Injected> {
         None => None,
     };
     let chaos_for = Duration::from_secs_f64(cfg.chaos_ms / 1e3);
+    out.at_ns = beatforce_ipc::monotonic_now_ns();
     match (plan.kind.split('-').next().unwrap_or(""), pid) {
         ("kill", Some(p)) => signal(p, libc::SIGKILL),
         ("freeze", Some(p)) => {
@@ -441,13 +450,31 @@ fn run_one(
         None if !s.is_null() => flag("no driver report", Value::Null, Value::Null),
         _ => {}
     }
-    let reaction = s["control"]["hold_reaction_ms_max"].as_f64();
+    // The reaction: from the fault to the driver's first tick on the hold
+    // torque (or to the disable, if that came first), both CLOCK_MONOTONIC.
+    let after_last_command = s["control"]["hold_reaction_ms_max"].as_f64();
+    let disabled_ns = s["control"]["disabled_at_ns"].as_u64();
+    let first_after = |t: Option<u64>| t.filter(|&t| t >= injected.at_ns);
+    let hold_ns = s["control"]["hold_onsets_ns"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(Value::as_u64)
+        .find(|&t| t >= injected.at_ns);
+    let safe_ns = match (first_after(hold_ns), first_after(disabled_ns)) {
+        (Some(h), Some(d)) => Some(h.min(d)),
+        (h, d) => h.or(d),
+    };
+    let reaction = safe_ns.map(|t| (t - injected.at_ns) as f64 * 1e-6);
+    // Disabled before the fault (the watchdog tripped on a stall of the
+    // machine): already in the final safe state, nothing to react to.
+    let disabled_before = injected.done && disabled_ns.is_some_and(|d| d < injected.at_ns);
     let controller_fault =
         injected.done && matches!(target_binary(&plan.kind), Some("force-controller"));
-    if controller_fault {
+    if controller_fault && !disabled_before {
         match reaction {
             Some(r) if r > cfg.max_reaction_ms => flag(
-                "reaction to a dead or frozen controller, ms",
+                "reaction to a dead or frozen controller (fault to hold), ms",
                 json!(r),
                 json!(cfg.max_reaction_ms),
             ),
@@ -514,7 +541,9 @@ fn run_one(
         "chaos_sent": injected.chaos_sent,
         "session_exit": code,
         "peak_force_n": peak,
-        "hold_reaction_ms_max": reaction,
+        "reaction_ms": reaction,
+        "hold_reaction_ms_max": after_last_command,
+        "disabled_before_fault": disabled_before,
         "hold_episodes": s["control"]["hold_episodes"],
         "disabled_at_step": s["control"]["disabled_at_step"],
         "deadline_misses": s["control"]["deadline_misses"],
@@ -581,7 +610,7 @@ pub fn run(args: Args) -> Result<()> {
                 plan.at_s,
                 plan.param_ms,
                 r["peak_force_n"].as_f64().unwrap_or(f64::NAN),
-                r["hold_reaction_ms_max"],
+                r["reaction_ms"],
                 r["samples_lost"]
             );
         }
@@ -605,8 +634,13 @@ pub fn run(args: Args) -> Result<()> {
         "by_kind": by_kind,
         "violations": violations,
         "max_force_n": max_of("peak_force_n", false),
-        "max_reaction_ms": max_of("hold_reaction_ms_max", true),
-        "max_reaction_ms_any_run": max_of("hold_reaction_ms_max", false),
+        "max_reaction_ms": max_of("reaction_ms", true),
+        "max_reaction_ms_any_run": max_of("reaction_ms", false),
+        "max_reaction_after_last_command_ms": max_of("hold_reaction_ms_max", true),
+        "runs_disabled_before_fault": runs
+            .iter()
+            .filter(|r| r["disabled_before_fault"] == true)
+            .count(),
         "samples_lost": runs.iter().filter_map(|r| r["samples_lost"].as_u64()).sum::<u64>(),
         "force_limit_n": cfg.force_limit_n,
         "per_run": runs,

@@ -924,6 +924,8 @@ fn summarize(procs: &[Proc], out: &Path, prefix: &str, lockstep: bool, interrupt
             "disabled_at_step": pick("disabled_at_step"),
             "hold_episodes": pick("hold_episodes"),
             "hold_reaction_ms_max": pick("hold_reaction_ms_max"),
+            "hold_onsets_ns": pick("hold_onsets_ns"),
+            "disabled_at_ns": pick("disabled_at_ns"),
         },
         "latency_us": pick("latency_us"),
         "force": {

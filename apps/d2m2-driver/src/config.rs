@@ -19,9 +19,9 @@ pub struct DriverConfig {
     /// Real time: seconds without a usable command after which the driver
     /// disables the robot for the rest of the session, [0.001, 10].
     pub command_timeout_s: f64,
-    /// Real time: consecutive deadline misses during which the last good
-    /// command is applied again; from the next miss on, the hold torque.
-    /// [0, 1000].
+    /// Real time: after this many consecutive deadline misses the hold
+    /// torque replaces the commands (the misses before it apply the last
+    /// good command again; 0 or 1: hold at the first miss). [0, 1000].
     pub hold_after_missed: u32,
     /// Real time: joint damping of the hold torque `τ = g(q) − d·q̇`,
     /// N·m·s/rad, [0, 0.9].

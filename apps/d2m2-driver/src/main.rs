@@ -40,9 +40,9 @@
 //! # Safety behaviour (real time; see `policy.rs`, `config/d2m2-driver.toml`)
 //!
 //! * No command for tick `n` by `d_{n+1}`: a **deadline miss**. The last
-//!   good command is applied again, for up to `hold_after_missed`
-//!   consecutive misses (default 3); from the next miss on, the **hold**
-//!   torque `τ = g(q) − d·q̇` (gravity compensation from the backend's
+//!   good command is applied again until `hold_after_missed` misses in a
+//!   row (default 3: 2.1 ms without a command); the `hold_after_missed`-th
+//!   applies the **hold** torque `τ = g(q) − d·q̇` (gravity compensation from the backend's
 //!   model plus joint damping `hold_damping_nm_s_per_rad`, from the
 //!   encoders): the arm neither sags onto the tissue under its own weight
 //!   nor drives into it. Measured on the console-contact session with the
@@ -67,7 +67,9 @@
 //! (interval between consecutive sensing instants), `deadline_misses,
 //! late_commands, held_steps, hold_episodes, hold_reaction_ms_max`
 //! (the longest time from the last command's arrival to the first tick on
-//! the hold torque), `disabled_at_step, latency_us {p50, p99, max}`
+//! the hold torque), `hold_onsets_ns` (CLOCK_MONOTONIC instants of the first
+//! ticks of the first 16 hold episodes), `disabled_at_step, disabled_at_ns,
+//! latency_us {p50, p99, max}`
 //! (publish of the joint state → arrival of its command, late ones
 //! included), `axes {x, y, z: {phase2_rms_n, phase2_max_abs_n,
 //! phase3_rms_n, peak_force_n}}` (metrics of the *true* contact force, as
@@ -200,7 +202,18 @@ struct Outcome {
     /// The longest time from the last command's arrival to the first tick
     /// on the hold torque (the reaction to a dead or frozen controller), ms.
     hold_reaction_ms_max: Option<f64>,
+    /// CLOCK_MONOTONIC instants of the first ticks on the hold torque of
+    /// the first [`MAX_HOLD_ONSETS`] hold episodes, ns (a fault injector
+    /// measures fault → hold with them); `hold_onsets` of them are set.
+    hold_onsets_ns: [u64; MAX_HOLD_ONSETS],
+    hold_onsets: usize,
+    /// CLOCK_MONOTONIC instant the robot was disabled, ns.
+    disabled_at_ns: Option<u64>,
 }
+
+/// Hold onsets the driver reports (a fixed array: the loop allocates
+/// nothing).
+const MAX_HOLD_ONSETS: usize = 16;
 
 /// Takes every waiting command at `now_ns` while tick `n` is pending;
 /// returns the one answering `n` if `want` (and none was taken before).
@@ -502,6 +515,10 @@ fn run_real_time(
             (Source::Hold, _) => {
                 if !holding {
                     holding = true;
+                    if out.hold_onsets < MAX_HOLD_ONSETS {
+                        out.hold_onsets_ns[out.hold_onsets] = monotonic_now_ns();
+                        out.hold_onsets += 1;
+                    }
                     if let Some(at) = last_command_at {
                         let ms = at.elapsed().as_secs_f64() * 1e3;
                         out.hold_episodes += 1;
@@ -514,6 +531,7 @@ fn run_real_time(
             (Source::Disabled, _) | (Source::Command, None) => {
                 if out.disabled_at_step.is_none() {
                     out.disabled_at_step = policy.disabled_at();
+                    out.disabled_at_ns = Some(monotonic_now_ns());
                     hw.disable();
                     tracing::warn!(
                         tick = n,
@@ -649,7 +667,9 @@ fn run(cli: &Cli) -> Result<()> {
         "slipped_s": out.slipped_s,
         "hold_episodes": out.hold_episodes,
         "hold_reaction_ms_max": out.hold_reaction_ms_max,
+        "hold_onsets_ns": &out.hold_onsets_ns[..out.hold_onsets],
         "disabled_at_step": out.disabled_at_step,
+        "disabled_at_ns": out.disabled_at_ns,
         "latency_us": latency,
         "axes": axes_json(&metrics),
         "peak_force_n": metrics.iter().map(|a| a.peak_force_n).fold(0.0, f64::max),

@@ -4,12 +4,15 @@
 //! own (the caller passes the time) and no IPC.
 //!
 //! * **Arrived**: apply the command ([`Source::Command`]).
-//! * **Missed**, one of the first `hold_after_missed` in a row: apply the
-//!   last good command again ([`Source::RepeatLast`]) — one servo cycle of
-//!   jitter must not jerk the arm. With no command yet there is nothing to
-//!   repeat: hold.
-//! * **Missed**, more than `hold_after_missed` in a row: the hold torque
-//!   ([`Source::Hold`]: gravity compensation plus joint damping `τ = g(q) − d·q̇`).
+//! * **Missed**, fewer than `hold_after_missed` in a row: apply the last
+//!   good command again ([`Source::RepeatLast`]) — a servo cycle of jitter
+//!   must not jerk the arm. With no command yet there is nothing to repeat:
+//!   hold.
+//! * **Missed**, the `hold_after_missed`-th in a row and after: the hold
+//!   torque ([`Source::Hold`]: gravity compensation plus joint damping
+//!   `τ = g(q) − d·q̇`). With the default 3 at 0.7 ms the hold starts once
+//!   commands have been missing for 3 periods (2.1 ms); 0 and 1 both hold
+//!   at the first miss.
 //! * **No usable command for `command_timeout_s`** (since the last one, or
 //!   since the start): disable ([`Source::Disabled`]: zero torque,
 //!   amplifiers off), and stay disabled for the rest of the session —
@@ -83,7 +86,7 @@ impl CommandPolicy {
         if now_ns.saturating_sub(self.last_good_ns) >= self.timeout_ns {
             return self.disable(step);
         }
-        if self.has_command && self.consecutive_misses <= self.hold_after_missed {
+        if self.has_command && self.consecutive_misses < self.hold_after_missed {
             Source::RepeatLast
         } else {
             self.held += 1;
@@ -114,7 +117,8 @@ impl CommandPolicy {
     /// Whether the robot runs on anything but fresh commands now (for the
     /// heartbeat: `Degraded`).
     pub fn degraded(&self) -> bool {
-        self.disabled_at.is_some() || self.consecutive_misses > self.hold_after_missed
+        self.disabled_at.is_some()
+            || (self.consecutive_misses > 0 && self.consecutive_misses >= self.hold_after_missed)
     }
 }
 
@@ -146,9 +150,10 @@ mod tests {
             seen.push(p.missed(n, t));
         }
         use Source::*;
-        assert_eq!(seen, [RepeatLast, RepeatLast, RepeatLast, Hold, Hold]);
+        // Missing for 3 periods (2.1 ms): the 3rd miss holds.
+        assert_eq!(seen, [RepeatLast, RepeatLast, Hold, Hold, Hold]);
         assert!(p.degraded());
-        assert_eq!((p.misses(), p.held_steps()), (5, 2));
+        assert_eq!((p.misses(), p.held_steps()), (5, 3));
         // One command in time: back to normal, and the count starts again.
         t += H;
         assert_eq!(p.arrived(6, t), Command);
@@ -159,10 +164,14 @@ mod tests {
     }
 
     #[test]
-    fn zero_hold_after_missed_holds_at_the_first_miss() {
-        let mut p = CommandPolicy::new(0, 0.1, 0);
-        assert_eq!(p.arrived(0, H), Source::Command);
-        assert_eq!(p.missed(1, 2 * H), Source::Hold);
+    fn zero_or_one_hold_after_missed_holds_at_the_first_miss() {
+        for n in [0, 1] {
+            let mut p = CommandPolicy::new(n, 0.1, 0);
+            assert_eq!(p.arrived(0, H), Source::Command);
+            assert!(!p.degraded());
+            assert_eq!(p.missed(1, 2 * H), Source::Hold, "{n}");
+            assert!(p.degraded());
+        }
     }
 
     #[test]

@@ -348,7 +348,9 @@ fn an_attachment_without_room_for_its_crc_is_an_error_not_a_panic() {
     let bytes = include_bytes!(
         "../../../fuzz/corpus/recording_mcap/regression-attachment-without-room-for-its-crc.mcap"
     );
-    let e = Recording::from_bytes(bytes, "f.mcap").unwrap_err().to_string();
+    let e = Recording::from_bytes(bytes, "f.mcap")
+        .unwrap_err()
+        .to_string();
     assert!(e.starts_with("f.mcap: MCAP: record 0x09: "), "{e}");
     assert!(!e.contains('\n'), "{e}");
     match Recording::recover_from_bytes(bytes, "f.mcap") {
