@@ -133,6 +133,20 @@ impl EstimatorConfig {
 /// continuous-time (a random walk of density `σ` grows by `σ·sqrt(t)`) and
 /// nominal: the filter multiplies their variances by its adaptive factor,
 /// which the innovations keep within `[noise_scale_min, noise_scale_max]`.
+///
+/// ## How the defaults were chosen
+/// Because the adaptive factor rescales every density, what the defaults
+/// set is the *split* of the process noise between the heart rate, the
+/// heart phase, the beat's shape and the drift, and how fast the factor
+/// moves. They were chosen by a search scored on the velocity error of the
+/// in vivo recording (25 frames/s, 50 ms late), constrained by the position
+/// errors of the synthetic 60, 90 (strictly periodic) and 110 bpm hearts,
+/// seeds 1 to 3, and by every scenario of this crate's tests; then rounded
+/// and checked to lie on a plateau (`docs/ESTIMATION.md` has the figures).
+/// What matters is the beat's shape: its coefficients walk five times
+/// slower than they used to, so that the velocity, which weighs harmonic k
+/// by `kω`, does not carry their jitter; the beat-to-beat variability is
+/// left to the coherent phase walk and the heart-rate walk.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FourierEkfConfig {
@@ -142,15 +156,24 @@ pub struct FourierEkfConfig {
     pub heart_rate_max_hz: f64,
     /// Random walk of the heart rate, Hz/√s.
     pub heart_rate_walk_hz_per_sqrt_s: f64,
-    /// Random walk of the heart phase, rad/√s (beat-to-beat jitter).
+    /// Random walk of the heart phase, rad/√s (beat-to-beat jitter; default
+    /// 0.37). With the slow shape walk this is the value to be careful
+    /// with: from 0.45 on, the heart-rate error left by the initialisation
+    /// decays more slowly (the phase walk absorbs the phase drift it
+    /// causes) and a clean sinusoid's position error grows by half; 0.30
+    /// costs 3 % of the 110 bpm heart's position.
     pub phase_walk_rad_per_sqrt_s: f64,
-    /// Random walk of each Fourier coefficient of the fundamental, m/√s.
+    /// Random walk of each Fourier coefficient of the fundamental, m/√s
+    /// (default 0.02 mm/√s: the beat's shape changes over tens of beats; a
+    /// faster walk puts the coefficients' jitter into the velocity, 0.1
+    /// mm/√s makes the in vivo velocity error 4 % larger).
     pub harmonic_walk_m_per_sqrt_s: f64,
     /// Harmonic k's coefficient walk has the variance of the fundamental's
     /// times `k^-harmonic_walk_exponent` (heart motion's spectrum decays).
     pub harmonic_walk_exponent: f64,
     /// White-acceleration density of the slow drift (respiration and
-    /// baseline), m/s²/√Hz.
+    /// baseline), m/s²/√Hz. Its slope is not reported as velocity (see
+    /// [`crate::fourier_ekf`]).
     pub drift_accel_m_s2_per_sqrt_hz: f64,
     /// Innovation gate: a measurement whose squared Mahalanobis distance
     /// exceeds this is rejected (χ², 3 degrees of freedom).
@@ -174,7 +197,13 @@ pub struct FourierEkfConfig {
     /// the adaptive factor.
     pub adapt_weight: f64,
     /// Exponent of the multiplicative adaptation per measurement: the
-    /// factor is multiplied by `(running mean NIS / 3)^adapt_gain`.
+    /// factor is multiplied by `(running mean NIS / 3)^adapt_gain`
+    /// (default 0.015: the factor moves by e in about 4 s of NIS twice its
+    /// expectation, so that it follows the motion's character rather than
+    /// single irregular beats; 0.03 costs 7 % of the strictly periodic
+    /// heart's position and 2 % of the in vivo one; 0.01 keeps the filter
+    /// loose for longer after its initialisation, and a clean sinusoid's
+    /// heart-rate error decays more slowly).
     pub adapt_gain: f64,
 }
 
@@ -184,8 +213,8 @@ impl Default for FourierEkfConfig {
             heart_rate_min_hz: 0.5,
             heart_rate_max_hz: 3.0,
             heart_rate_walk_hz_per_sqrt_s: 0.05,
-            phase_walk_rad_per_sqrt_s: 0.5,
-            harmonic_walk_m_per_sqrt_s: 0.1e-3,
+            phase_walk_rad_per_sqrt_s: 0.37,
+            harmonic_walk_m_per_sqrt_s: 0.02e-3,
             harmonic_walk_exponent: 1.0,
             drift_accel_m_s2_per_sqrt_hz: 2e-3,
             gate_mahalanobis_sq: 25.0,
@@ -196,7 +225,7 @@ impl Default for FourierEkfConfig {
             noise_scale_min: 0.03,
             noise_scale_max: 4.0,
             adapt_weight: 0.05,
-            adapt_gain: 0.03,
+            adapt_gain: 0.015,
         }
     }
 }

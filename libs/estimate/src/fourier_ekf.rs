@@ -33,6 +33,19 @@
 //! closed form predicts across the latency to any `now_s`: no integration,
 //! no lag, no allocation.
 //!
+//! ## Velocity
+//! The reported velocity and acceleration are those of the heartbeat: the
+//! analytic derivatives of the predicted harmonics, `Σ −kω·v_k` and
+//! `Σ −(kω)²·u_k`, shrunk over the phase spread like the position (above).
+//! The drift enters the position (`c + s·Δt`) but not the velocity: its
+//! slope `s` is the filter's catch-all for whatever moves slower than the
+//! heartbeat, and with the acceleration density the drift needs to follow
+//! respiration its bandwidth reaches the heart rate, so most of the slope
+//! estimate is heartbeat-band noise rather than respiration speed (about
+//! 1 mm/s RMS in vivo). On the in vivo recording, adding the slope to the velocity makes
+//! its RMS error 4 % larger (10.51 against 10.10 mm/s at 50 ms latency); on
+//! the synthetic hearts it changes it by about 1 %, either way.
+//!
 //! ## Adaptive process noise
 //! The configured densities are multiplied by one factor λ that the
 //! innovations drive: a running mean of the normalised innovation squared
@@ -551,7 +564,10 @@ impl<const H: usize, const N: usize> FourierEkfN<H, N> {
             let i0 = base::<H>(a);
             let (c0, s0) = (b.x[i0], b.x[i0 + 1]);
             let mut pos = c0 + s0 * dt;
-            let mut vel = s0;
+            // The drift's slope moves the position but is not reported as
+            // velocity, as its curvature is not reported as acceleration
+            // (module docs, "Velocity").
+            let mut vel = 0.0;
             let mut acc = 0.0;
             g[(a, i0)] = 1.0;
             g[(a, i0 + 1)] = dt;
