@@ -63,7 +63,11 @@ pub fn finish(program: &str, result: Result<()>) -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("{program}: error: {}", one_line(&e));
+            // One write(2) of the whole line: processes of a session share
+            // one stderr, and a line written in pieces interleaves with the
+            // others' (a pipe write of at most 4096 bytes is atomic).
+            let line = format!("{program}: error: {}\n", one_line(&e));
+            let _ = std::io::Write::write_all(&mut std::io::stderr().lock(), line.as_bytes());
             ExitCode::from(e.downcast_ref::<Failed>().map_or(2, |f| f.code))
         }
     }
