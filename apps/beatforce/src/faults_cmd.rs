@@ -31,8 +31,9 @@
 //! controller fault without a hold or with a reaction above
 //! `max_reaction_ms` (unless the robot was already disabled before the
 //! fault: `disabled_before_fault`, counted in `runs_disabled_before_fault`,
-//! the watchdog's answer to a stall of the machine), a lost sample, an unreadable recording, an exposed or
-//! leftover file, or a session that could not run.
+//! the watchdog's answer to a stall of the machine), a lost sample, an
+//! unreadable recording, an exposed or leftover file, or a session that
+//! could not run.
 //!
 //! Deterministic choice of instants and parameters for a `--seed`; the
 //! session itself runs in real time, so its figures vary from run to run.
@@ -454,17 +455,16 @@ fn run_one(
     // torque (or to the disable, if that came first), both CLOCK_MONOTONIC.
     let after_last_command = s["control"]["hold_reaction_ms_max"].as_f64();
     let disabled_ns = s["control"]["disabled_at_ns"].as_u64();
-    let first_after = |t: Option<u64>| t.filter(|&t| t >= injected.at_ns);
     let hold_ns = s["control"]["hold_onsets_ns"]
         .as_array()
         .into_iter()
         .flatten()
         .filter_map(Value::as_u64)
         .find(|&t| t >= injected.at_ns);
-    let safe_ns = match (first_after(hold_ns), first_after(disabled_ns)) {
-        (Some(h), Some(d)) => Some(h.min(d)),
-        (h, d) => h.or(d),
-    };
+    let safe_ns = [hold_ns, disabled_ns.filter(|&d| d >= injected.at_ns)]
+        .into_iter()
+        .flatten()
+        .min();
     let reaction = safe_ns.map(|t| (t - injected.at_ns) as f64 * 1e-6);
     // Disabled before the fault (the watchdog tripped on a stall of the
     // machine): already in the final safe state, nothing to react to.
