@@ -12,7 +12,8 @@
 //! * the heart motion lost (estimator killed or impersonated, tracking
 //!   stopped) during the approach or contact retracts (SAF-EST-1,
 //!   SAF-EST-3, SAF-TRK-1);
-//! * the console dead, frozen or impersonated holds (SAF-CON-1, SAF-CON-3);
+//! * the console frozen or impersonated holds (SAF-CON-1, SAF-CON-3); a
+//!   killed one is restarted and the session ends cleanly;
 //! * the recorder frozen and the machine overloaded leave the session
 //!   running to a clean end (SAF-REC-1, SAF-CPU-1).
 
@@ -123,9 +124,11 @@ fn every_fault_kind_of_the_campaign_stays_safe() {
                 );
                 assert!(!after.contains(&"contact".to_owned()), "{run}");
             }
-            "kill-console" | "freeze-console" | "chaos-console"
-                if before != "hold" && before != "fault" =>
-            {
+            // A killed console is restarted by the supervisor: when the new
+            // one publishes within the 50 ms staleness, the controller never
+            // sees the console stale (no HOLD, nothing to assert). Frozen
+            // for 100 ms, or replaced by a hostile publisher, it must.
+            "freeze-console" | "chaos-console" if before != "hold" && before != "fault" => {
                 assert_eq!(after.first().map(String::as_str), Some("hold"), "{run}");
             }
             _ => {}
