@@ -83,27 +83,7 @@ pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
-/// An iceoryx2 session prefix owned by one test. iceoryx2 keeps one small
-/// `bf-<prefix>-…global_mgmt` segment per prefix by design; dropping the
-/// guard removes every file of the prefix
-/// (`beatforce_ipc::remove_session_files`: `/dev/shm` and `/tmp/iceoryx2`),
-/// so tests leave nothing behind.
-pub struct TestPrefix(pub String);
-
-impl TestPrefix {
-    /// A prefix unique to this process and call (`<tag><pid>_<n>`).
-    pub fn new(tag: &str) -> Self {
-        static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-        let n = N.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-        Self(format!("{tag}{}_{n}", std::process::id()))
-    }
-}
-
-impl Drop for TestPrefix {
-    fn drop(&mut self) {
-        beatforce_ipc::remove_session_files(&self.0, None);
-    }
-}
+pub use beatforce_testkit::TestPrefix;
 
 /// The per-axis force metrics `beatforce simulate --json` and the driver
 /// report (`axes.{x,y,z}.<metric>`).

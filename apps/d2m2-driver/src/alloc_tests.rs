@@ -28,27 +28,10 @@
 use super::*;
 use beatforce_app::{ControlLoop, DesiredForce, HeartFeed, TickInputs};
 
-use beatforce_testkit::{CountingAllocator, measured};
+use beatforce_testkit::{CountingAllocator, TestPrefix, measured};
 
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;
-
-/// A session prefix of one test; its iceoryx2 files go when dropped.
-struct Prefix(String);
-
-impl Prefix {
-    fn new(tag: &str) -> Self {
-        let p = Self(format!("dra{}{tag}", std::process::id()));
-        beatforce_ipc::remove_session_files(&p.0, None);
-        p
-    }
-}
-
-impl Drop for Prefix {
-    fn drop(&mut self) {
-        beatforce_ipc::remove_session_files(&self.0, None);
-    }
-}
 
 /// Ticks run before counting starts.
 const WARM_UP_TICKS: u64 = 100;
@@ -105,7 +88,7 @@ struct LoopRun {
 /// The driver's real-time tick sequence over the whole scenario `sc`,
 /// against a force controller on the same thread.
 fn driver_loop(sc: &Scenario, tag: &str) -> LoopRun {
-    let prefix = Prefix::new(tag);
+    let prefix = TestPrefix::new(&format!("dra{tag}"));
     let cfg = DriverConfig::default();
     let robot = D2m2::default_model().unwrap();
     let heart = HeartSource::load(&sc.heart.source, sc.seed).unwrap();
@@ -295,7 +278,7 @@ fn check(name: &str, cost: u64, run: &LoopRun) {
 
 #[test]
 fn the_driver_loop_allocates_nothing_but_iceoryx2s_loans() {
-    let probe = Prefix::new("cost");
+    let probe = TestPrefix::new("dracost");
     let cost = send_cost(&probe.0);
     assert_eq!(
         cost, 2,

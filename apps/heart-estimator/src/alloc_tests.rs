@@ -25,27 +25,10 @@ use beatforce_ipc::HeartTruth;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-use beatforce_testkit::{CountingAllocator, measured};
+use beatforce_testkit::{CountingAllocator, TestPrefix, measured};
 
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;
-
-/// A session prefix of one test; its iceoryx2 files go when dropped.
-struct Prefix(String);
-
-impl Prefix {
-    fn new(tag: &str) -> Self {
-        let p = Self(format!("hea{}{tag}", std::process::id()));
-        beatforce_ipc::remove_session_files(&p.0, None);
-        p
-    }
-}
-
-impl Drop for Prefix {
-    fn drop(&mut self) {
-        beatforce_ipc::remove_session_files(&self.0, None);
-    }
-}
 
 /// Ticks run before counting starts.
 const WARM_UP_TICKS: u64 = 100;
@@ -102,7 +85,7 @@ struct LoopRun {
 /// `name`, in lockstep or in real time.
 fn estimation_loop(name: &str, lockstep: bool) -> LoopRun {
     let tag = format!("{}{}", &name.replace('-', "")[..4], u8::from(lockstep));
-    let prefix = Prefix::new(&tag);
+    let prefix = TestPrefix::new(&format!("hea{tag}"));
     let scenario = Scenario::bundled("paper-fig7").unwrap().unwrap();
     let tracking = TrackingArgs {
         estimator: name.into(),
@@ -233,7 +216,7 @@ fn estimation_loop(name: &str, lockstep: bool) -> LoopRun {
 
 #[test]
 fn the_estimation_loop_allocates_nothing_but_iceoryx2s_loans() {
-    let prefix = Prefix::new("cost");
+    let prefix = TestPrefix::new("heacost");
     let cost = send_cost(&beatforce_app::open_session(&prefix.0, "probe", false).unwrap());
     assert_eq!(
         cost, 2,

@@ -9,6 +9,8 @@
 //!   made meanwhile. Other threads (the test harness, iceoryx2's background
 //!   work) are never counted, so tests run in parallel without seeing each
 //!   other.
+//! * [`TestPrefix`]: an iceoryx2 session prefix per test whose files go
+//!   when it is dropped.
 //! * [`hostile`]: random edits of a shipped text file (settings, scripts)
 //!   for the property tests of parsers that the fuzz targets cannot reach.
 //!
@@ -42,5 +44,7 @@
 
 mod alloc;
 pub mod hostile;
+mod prefix;
 
 pub use alloc::{CountingAllocator, measured};
+pub use prefix::TestPrefix;
