@@ -57,7 +57,6 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{
     AllocationStrategy, BackpressureStrategy, EventId, FileDescriptorBased as _, FileName,
     NodeBuilder, NodeName, PortFactory as _, SemanticString as _, ServiceName, SignalHandlingMode,
-    ipc,
 };
 use iceoryx2::sample_mut::SampleMut;
 use iceoryx2::sample_mut_uninit::SampleMutUninit;
@@ -67,6 +66,7 @@ use iceoryx2::service::port_factory::{
 use thiserror::Error;
 
 use crate::error::SessionError;
+use crate::service::SessionService;
 use crate::session::{
     EVENT_PUBLISHER_DIED, EVENT_PUBLISHER_LEFT, EVENT_SAMPLE, iceoryx2_prefix, validate_prefix,
 };
@@ -240,7 +240,7 @@ impl ByteChannelSpec {
 /// Its ports are not `Send` (iceoryx2's single-threaded `ipc` service).
 #[derive(Debug)]
 pub struct BenchNode {
-    node: Node<ipc::Service>,
+    node: Node<SessionService>,
 }
 
 impl BenchNode {
@@ -263,7 +263,7 @@ impl BenchNode {
             .config(&config)
             .name(&name)
             .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
+            .create::<SessionService>()
             .map_err(|e| SessionError::Node {
                 detail: format!("{e:?}"),
             })?;
@@ -362,7 +362,7 @@ impl BenchNode {
     fn pubsub(
         &self,
         spec: &ByteChannelSpec,
-    ) -> Result<pubsub_factory::PortFactory<ipc::Service, [u8], ()>, BenchError> {
+    ) -> Result<pubsub_factory::PortFactory<SessionService, [u8], ()>, BenchError> {
         let name = Self::service_name(spec, "publish-subscribe")?;
         self.node
             .service_builder(&name)
@@ -385,7 +385,7 @@ impl BenchNode {
     fn event(
         &self,
         spec: &ByteChannelSpec,
-    ) -> Result<event_factory::PortFactory<ipc::Service>, BenchError> {
+    ) -> Result<event_factory::PortFactory<SessionService>, BenchError> {
         let name = Self::service_name(spec, "event")?;
         self.node
             .service_builder(&name)
@@ -412,9 +412,9 @@ impl BenchNode {
 pub struct BytePublisher {
     name: String,
     max_payload_bytes: usize,
-    publisher: Publisher<ipc::Service, [u8], ()>,
-    notifier: Option<Notifier<ipc::Service>>,
-    service: pubsub_factory::PortFactory<ipc::Service, [u8], ()>,
+    publisher: Publisher<SessionService, [u8], ()>,
+    notifier: Option<Notifier<SessionService>>,
+    service: pubsub_factory::PortFactory<SessionService, [u8], ()>,
 }
 
 impl BytePublisher {
@@ -466,9 +466,9 @@ impl BytePublisher {
 
 /// A loaned sample in shared memory, not yet written.
 pub struct LoanedUninit<'a> {
-    sample: SampleMutUninit<ipc::Service, [MaybeUninit<u8>], ()>,
+    sample: SampleMutUninit<SessionService, [MaybeUninit<u8>], ()>,
     name: &'a str,
-    notifier: Option<&'a Notifier<ipc::Service>>,
+    notifier: Option<&'a Notifier<SessionService>>,
 }
 
 impl std::fmt::Debug for LoanedUninit<'_> {
@@ -500,9 +500,9 @@ impl<'a> LoanedUninit<'a> {
 
 /// A loaned sample in shared memory, written, not yet sent.
 pub struct LoanedBytes<'a> {
-    sample: SampleMut<ipc::Service, [u8], ()>,
+    sample: SampleMut<SessionService, [u8], ()>,
     name: &'a str,
-    notifier: Option<&'a Notifier<ipc::Service>>,
+    notifier: Option<&'a Notifier<SessionService>>,
 }
 
 impl std::fmt::Debug for LoanedBytes<'_> {
@@ -549,9 +549,9 @@ impl LoanedBytes<'_> {
 #[derive(Debug)]
 pub struct ByteSubscriber {
     name: String,
-    subscriber: Subscriber<ipc::Service, [u8], ()>,
-    listener: Option<Listener<ipc::Service>>,
-    service: pubsub_factory::PortFactory<ipc::Service, [u8], ()>,
+    subscriber: Subscriber<SessionService, [u8], ()>,
+    listener: Option<Listener<SessionService>>,
+    service: pubsub_factory::PortFactory<SessionService, [u8], ()>,
 }
 
 impl ByteSubscriber {
@@ -622,7 +622,7 @@ impl ByteSubscriber {
 
 /// Waits until `listener`'s descriptor is readable (`Ok(true)`) or
 /// `timeout` passes (`Ok(false)`); `Err(errno)` on failure.
-fn poll_readable(listener: &Listener<ipc::Service>, timeout: Duration) -> Result<bool, i32> {
+fn poll_readable(listener: &Listener<SessionService>, timeout: Duration) -> Result<bool, i32> {
     // SAFETY: the descriptor is only read for this call, while the listener
     // (which owns it) is borrowed; it is never stored or closed.
     let fd = unsafe { listener.file_descriptor().native_handle() };

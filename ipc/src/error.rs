@@ -37,14 +37,6 @@ pub enum SessionError {
         /// iceoryx2's error.
         detail: String,
     },
-    /// A file of the session could not be made owner-only.
-    #[error("cannot make {path} owner-only: {detail}")]
-    Permissions {
-        /// The file.
-        path: String,
-        /// The system's error.
-        detail: String,
-    },
 }
 
 /// Creating a publisher or subscriber failed.

@@ -92,9 +92,12 @@
 //! * Files: shared memory in `/dev/shm/bf-<prefix>-*` and files under the
 //!   root path (`/tmp/iceoryx2/` by default) are created `0600` (sockets
 //!   too), so every process of a session must run as the same user (or
-//!   iceoryx2 be built with its `dev_permissions` feature). One 16-byte
-//!   `bf-<prefix>-…node.0_10_0.global_mgmt` segment (mode 0666) per prefix
-//!   is persistent by design and stays after every process has exited.
+//!   iceoryx2 be built with its `dev_permissions` feature, which beatforce
+//!   never enables). iceoryx2's own `ipc::Service` also keeps a persistent
+//!   `…node.0_10_0.global_mgmt` segment per prefix that it makes
+//!   `rw-rw-rw-`; the channels here use `service::SessionService`, the same
+//!   service without that segment (see its docs), so a session has no
+//!   world-accessible file at any instant and nothing persistent.
 //! * Event-service deadlines are not used: `notify` reports `MissedDeadline`
 //!   after delivering, only a WaitSet observes them, and opening requires an
 //!   identical deadline. Deadlines live in [`Bounds::max_age_ns`] and the
@@ -112,6 +115,7 @@ mod error;
 pub mod liveness;
 pub mod messages;
 mod port;
+mod service;
 mod session;
 
 pub use bounds::{Bounds, MAX_TRACKED_PUBLISHERS, ReceiveStats, Reject, RejectCounts, Validator};
@@ -133,5 +137,5 @@ pub use port::{Publisher, SendReport, Subscriber, WaitOutcome};
 pub use session::{
     CleanupReport, Delivery, MAX_PREFIX_LEN, MAX_ROOT_PATH_LEN, NodeInfo, NodeScan, NodeStatus,
     Session, SessionConfig, SignalHandling, SubscriberOptions, exposed_session_files,
-    iceoryx2_prefix, remove_session_files, restrict_session_files, session_files, validate_prefix,
+    iceoryx2_prefix, remove_session_files, session_files, validate_prefix,
 };

@@ -9,7 +9,7 @@ use iceoryx2::port::notifier::{Notifier, NotifierNotifyError};
 use iceoryx2::port::publisher::{Publisher as IoxPublisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
 use iceoryx2::prelude::{
-    BackpressureStrategy, EventId, FileDescriptorBased as _, PortFactory as _, ipc,
+    BackpressureStrategy, EventId, FileDescriptorBased as _, PortFactory as _,
 };
 use iceoryx2::service::port_factory::{
     event as event_factory, publish_subscribe as pubsub_factory,
@@ -19,6 +19,7 @@ use crate::bounds::{Bounds, ReceiveStats, Validator};
 use crate::channel::Channel;
 use crate::error::{CreateError, ReceiveError, SendError, WaitError};
 use crate::messages::Message;
+use crate::service::SessionService;
 use crate::session::{Delivery, EVENT_PUBLISHER_DIED, EVENT_PUBLISHER_LEFT, EVENT_SAMPLE};
 
 /// What a successful [`Publisher::send`] did.
@@ -52,16 +53,16 @@ pub struct Publisher<T: Message> {
     channel: Channel,
     bounds: Bounds,
     next_seq: u64,
-    publisher: IoxPublisher<ipc::Service, T, ()>,
-    notifier: Notifier<ipc::Service>,
-    service: pubsub_factory::PortFactory<ipc::Service, T, ()>,
+    publisher: IoxPublisher<SessionService, T, ()>,
+    notifier: Notifier<SessionService>,
+    service: pubsub_factory::PortFactory<SessionService, T, ()>,
 }
 
 impl<T: Message> Publisher<T> {
     pub(crate) fn create(
         channel: Channel,
-        service: pubsub_factory::PortFactory<ipc::Service, T, ()>,
-        event: event_factory::PortFactory<ipc::Service>,
+        service: pubsub_factory::PortFactory<SessionService, T, ()>,
+        event: event_factory::PortFactory<SessionService>,
         delivery: Delivery,
     ) -> Result<Self, CreateError> {
         let strategy = match delivery {
@@ -178,16 +179,16 @@ impl<T: Message> Publisher<T> {
 pub struct Subscriber<T: Message> {
     channel: Channel,
     validator: Validator,
-    subscriber: IoxSubscriber<ipc::Service, T, ()>,
-    listener: Listener<ipc::Service>,
-    service: pubsub_factory::PortFactory<ipc::Service, T, ()>,
+    subscriber: IoxSubscriber<SessionService, T, ()>,
+    listener: Listener<SessionService>,
+    service: pubsub_factory::PortFactory<SessionService, T, ()>,
 }
 
 impl<T: Message> Subscriber<T> {
     pub(crate) fn create(
         channel: Channel,
-        service: pubsub_factory::PortFactory<ipc::Service, T, ()>,
-        event: event_factory::PortFactory<ipc::Service>,
+        service: pubsub_factory::PortFactory<SessionService, T, ()>,
+        event: event_factory::PortFactory<SessionService>,
         buffer: usize,
         bounds: Bounds,
     ) -> Result<Self, CreateError> {

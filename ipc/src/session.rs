@@ -7,7 +7,7 @@ use iceoryx2::config::Config;
 use iceoryx2::node::{Node, NodeState, NodeView, NodeWaitFailure};
 use iceoryx2::prelude::{
     CallbackProgression, EventId, FileName, NodeBuilder, NodeName, Path, SemanticString,
-    ServiceName, SignalHandlingMode, ipc,
+    ServiceName, SignalHandlingMode,
 };
 use iceoryx2::service::port_factory::{
     event as event_factory, publish_subscribe as pubsub_factory,
@@ -19,6 +19,7 @@ use crate::error::{CleanupError, CreateError, ListError, SessionError};
 use crate::liveness::{HeartbeatMonitor, HeartbeatPublisher, LivenessTracker};
 use crate::messages::{Message, ProcessKind};
 use crate::port::{Publisher, Subscriber};
+use crate::service::SessionService;
 
 /// Event id of "a sample was sent".
 pub(crate) const EVENT_SAMPLE: usize = 0;
@@ -269,7 +270,7 @@ pub struct CleanupReport {
 /// keep what they need alive; they may outlive the `Session`.
 #[derive(Debug)]
 pub struct Session {
-    node: Node<ipc::Service>,
+    node: Node<SessionService>,
     config: Config,
     prefix: String,
     signal_handling: SignalHandling,
@@ -321,14 +322,10 @@ impl Session {
             .config(&config)
             .name(&name)
             .signal_handling_mode(mode)
-            .create::<ipc::Service>()
+            .create::<SessionService>()
             .map_err(|e| SessionError::Node {
                 detail: format!("{e:?}"),
             })?;
-        // iceoryx2 0.10 makes the prefix's one `…global_mgmt` segment
-        // rw-rw-rw- (it is created with global access on purpose); nobody
-        // but the session's user may touch the session's files.
-        restrict_session_files(&cfg.prefix, cfg.root_path.as_deref())?;
         Ok(Self {
             node,
             config,
@@ -430,7 +427,7 @@ impl Session {
     fn pubsub<T: Message>(
         &self,
         channel: Channel,
-    ) -> Result<pubsub_factory::PortFactory<ipc::Service, T, ()>, CreateError> {
+    ) -> Result<pubsub_factory::PortFactory<SessionService, T, ()>, CreateError> {
         let s = channel.settings();
         let name = Self::service_name(channel, "publish-subscribe")?;
         self.node
@@ -454,7 +451,7 @@ impl Session {
     fn event(
         &self,
         channel: Channel,
-    ) -> Result<event_factory::PortFactory<ipc::Service>, CreateError> {
+    ) -> Result<event_factory::PortFactory<SessionService>, CreateError> {
         let s = channel.settings();
         let name = Self::service_name(channel, "event")?;
         self.node
@@ -477,7 +474,7 @@ impl Session {
     /// Every node of this session (this one included), alive or dead.
     pub fn scan_nodes(&self) -> Result<NodeScan, ListError> {
         let mut scan = NodeScan::default();
-        Node::<ipc::Service>::list(&self.config, |state| {
+        Node::<SessionService>::list(&self.config, |state| {
             let (status, details) = match &state {
                 NodeState::Alive(v) => (NodeStatus::Alive, v.details().clone()),
                 NodeState::Dead(v) => (NodeStatus::Dead, v.details().clone()),
@@ -504,7 +501,7 @@ impl Session {
     /// per node for another process that is cleaning it already.
     pub fn cleanup_dead_nodes(&self) -> Result<CleanupReport, CleanupError> {
         let mut report = CleanupReport::default();
-        Node::<ipc::Service>::list(&self.config, |state| {
+        Node::<SessionService>::list(&self.config, |state| {
             if let NodeState::Dead(view) = state {
                 match view.blocking_remove_stale_resources(Duration::from_millis(500)) {
                     Ok(()) => report.cleaned += 1,
@@ -566,45 +563,8 @@ pub fn exposed_session_files(
         .collect()
 }
 
-/// Takes every group and other permission bit off the files of a session
-/// prefix (symbolic links are left alone and reported by
-/// [`exposed_session_files`]); returns how many it changed. Every
-/// [`Session::open`] calls it once its node exists, so the world-writable
-/// `…global_mgmt` segment iceoryx2 0.10 creates for a prefix is owner-only
-/// from the first process's open on (a window of microseconds after its
-/// creation remains; the segment holds only a node counter, no channel
-/// data, and every channel's own files are owner-only from creation).
-pub fn restrict_session_files(
-    prefix: &str,
-    root_path: Option<&std::path::Path>,
-) -> Result<usize, SessionError> {
-    use std::os::unix::fs::PermissionsExt;
-    let mut changed = 0;
-    for p in session_files(prefix, root_path) {
-        let Ok(m) = std::fs::symlink_metadata(&p) else {
-            continue; // removed meanwhile
-        };
-        let mode = m.permissions().mode() & 0o7777;
-        if m.file_type().is_symlink() || mode & 0o077 == 0 {
-            continue;
-        }
-        match std::fs::set_permissions(&p, std::fs::Permissions::from_mode(mode & 0o7700)) {
-            Ok(()) => changed += 1,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-            Err(e) => {
-                return Err(SessionError::Permissions {
-                    path: p.display().to_string(),
-                    detail: e.to_string(),
-                });
-            }
-        }
-    }
-    Ok(changed)
-}
-
-/// Removes what [`session_files`] lists — among them the one persistent
-/// `…global_mgmt` segment iceoryx2 keeps per prefix — and returns the
-/// files it could not remove. Only for a prefix whose processes have all
+/// Removes what [`session_files`] lists (what killed processes left) and
+/// returns the files it could not remove. Only for a prefix whose processes have all
 /// exited: it would pull shared memory from under live ones.
 pub fn remove_session_files(prefix: &str, root_path: Option<&std::path::Path>) -> Vec<PathBuf> {
     session_files(prefix, root_path)

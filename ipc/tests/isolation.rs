@@ -92,45 +92,36 @@ fn a_custom_root_path_holds_the_session_files() {
 }
 
 /// Safety requirement SAF-ACCESS-1 (docs/SAFETY.md): only the session's
-/// user can reach its channels. iceoryx2 0.10 creates the prefix's
-/// `…global_mgmt` segment rw-rw-rw-; `Session::open` takes the group and
-/// other bits off every file of the prefix.
+/// user can reach its channels. Every file a session creates is owner-only
+/// from its creation; iceoryx2's world-writable `…global_mgmt` segment is
+/// never made, and once every port and node is gone nothing of the prefix
+/// remains.
 #[test]
 fn every_file_of_a_live_session_is_owner_only() {
-    use std::os::unix::fs::PermissionsExt;
     let inst = Instance::new("iso_perm");
-    let a = inst.session("a");
-    let b = inst.session("b");
-    let mut sub = b
-        .subscriber::<Heartbeat>(
-            Channel::Heartbeat(ProcessKind::Recorder),
-            SubscriberOptions::new(),
-        )
-        .expect("sub");
-    let mut hb = a.heartbeat_publisher(ProcessKind::Recorder).expect("hb");
-    hb.beat(T0, ProcessState::Running).expect("beat");
-    assert!(sub.try_receive(T0).expect("rx").is_some());
-    let files = beatforce_ipc::session_files(&inst.prefix, None);
-    assert!(
-        files
-            .iter()
-            .any(|p| p.to_string_lossy().ends_with("global_mgmt")),
-        "{files:?}"
-    );
-    let exposed = beatforce_ipc::exposed_session_files(&inst.prefix, None);
-    assert!(exposed.is_empty(), "{exposed:?}");
-
-    // A file made world-writable (as iceoryx2 makes its segment) is fixed
-    // by the next open.
-    let mgmt = files
-        .iter()
-        .find(|p| p.to_string_lossy().ends_with("global_mgmt"))
-        .expect("segment");
-    std::fs::set_permissions(mgmt, std::fs::Permissions::from_mode(0o666)).expect("chmod");
-    assert_eq!(
-        beatforce_ipc::exposed_session_files(&inst.prefix, None),
-        vec![(mgmt.clone(), 0o666)]
-    );
-    let _c = inst.session("c");
-    assert!(beatforce_ipc::exposed_session_files(&inst.prefix, None).is_empty());
+    {
+        let a = inst.session("a");
+        let b = inst.session("b");
+        let mut sub = b
+            .subscriber::<Heartbeat>(
+                Channel::Heartbeat(ProcessKind::Recorder),
+                SubscriberOptions::new(),
+            )
+            .expect("sub");
+        let mut hb = a.heartbeat_publisher(ProcessKind::Recorder).expect("hb");
+        hb.beat(T0, ProcessState::Running).expect("beat");
+        assert!(sub.try_receive(T0).expect("rx").is_some());
+        let files = beatforce_ipc::session_files(&inst.prefix, None);
+        assert!(files.len() > 4, "{files:?}");
+        assert!(
+            !files
+                .iter()
+                .any(|p| p.to_string_lossy().contains("global_mgmt")),
+            "{files:?}"
+        );
+        let exposed = beatforce_ipc::exposed_session_files(&inst.prefix, None);
+        assert!(exposed.is_empty(), "{exposed:?}");
+    }
+    let left = beatforce_ipc::session_files(&inst.prefix, None);
+    assert!(left.is_empty(), "{left:?}");
 }

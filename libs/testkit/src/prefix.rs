@@ -1,11 +1,10 @@
 //! An iceoryx2 session prefix owned by one test.
 
 /// An iceoryx2 session prefix owned by one test, unique to this process and
-/// call (`<tag><pid>_<n>`). iceoryx2 keeps one small
-/// `bf-<prefix>-…global_mgmt` segment per prefix by design; dropping the
-/// guard removes every file of the prefix
-/// (`beatforce_ipc::remove_session_files`: `/dev/shm` and iceoryx2's root
-/// path), so tests leave nothing behind, also when an assertion fails.
+/// call (`<tag><pid>_<n>`). Dropping the guard removes every file of the
+/// prefix that is left (`beatforce_ipc::remove_session_files`: `/dev/shm`
+/// and iceoryx2's root path), so tests leave nothing behind, also when an
+/// assertion fails or a test killed a process.
 pub struct TestPrefix(pub String);
 
 impl TestPrefix {
