@@ -266,8 +266,14 @@ impl ControlLoop {
         if !(blend_s.is_finite() && blend_s > 0.0 && blend_s <= 10.0) {
             bail!("--blend-s {blend_s}: out of range (0, 10]");
         }
-        let controller =
-            build_controller(scenario, robot).context("cannot build the controller")?;
+        // On an estimated heart motion the force controller runs the
+        // scenario's gains for it, as `beatforce simulate --heart-estimated`
+        // does (`Scenario::for_estimated_heart`).
+        let controller = match feed {
+            HeartFeed::Estimate => build_controller(&scenario.for_estimated_heart(), robot),
+            HeartFeed::None | HeartFeed::Truth => build_controller(scenario, robot),
+        }
+        .context("cannot build the controller")?;
         let law_state = controller.initial_state();
         let hybrid = match &scenario.console {
             None => None,

@@ -297,6 +297,9 @@ pub struct Simulation {
     scenario: Scenario,
     plant: Plant,
     controller: ForceController,
+    /// The controller of a run on an estimated heart motion
+    /// ([`Scenario::for_estimated_heart`]).
+    controller_estimated: ForceController,
     console: Option<(HybridController, Timeline)>,
     q0: beatforce_d2m2::Vector5,
     contact_origin_m: Vector3<f64>,
@@ -469,10 +472,12 @@ impl Simulation {
         )?
         .with_free_axes(free);
         let controller = build_controller(scenario, robot)?;
+        let controller_estimated = build_controller(&scenario.for_estimated_heart(), robot)?;
         Ok(Self {
             scenario: scenario.clone(),
             plant,
             controller,
+            controller_estimated,
             console,
             q0,
             contact_origin_m,
@@ -536,7 +541,8 @@ impl Simulation {
     /// Runs the scenario; with `estimated`, the controller's heart motion
     /// comes from the estimator on the emulated tracking of
     /// `estimated.tracked` (started and faded in like the truth, from the
-    /// truth's origin), gated by its confidence.
+    /// truth's origin), gated by its confidence, and the controller is the
+    /// one of [`Scenario::for_estimated_heart`].
     pub fn run_with(
         &self,
         heart: Option<&dyn HeartMotion>,
@@ -553,7 +559,11 @@ impl Simulation {
         let h = sc.control_period_s;
         let mut world = self.world(heart);
         let steps = world.steps();
-        let mut ctrl_state: ControllerState = self.controller.initial_state();
+        let controller = match estimated {
+            Some(_) => &self.controller_estimated,
+            None => &self.controller,
+        };
+        let mut ctrl_state: ControllerState = controller.initial_state();
         let mut meter = self.contact_meter();
         let mut console = self
             .console
@@ -640,7 +650,7 @@ impl Simulation {
                         contact_origin_m: self.contact_origin_m,
                         force_desired_n: Vector3::from(desired),
                     };
-                    let out = self.controller.step(&mut ctrl_state, &input);
+                    let out = controller.step(&mut ctrl_state, &input);
                     (out.tau_nm, out.model_fault, out.guard_tripped, desired)
                 }
             };

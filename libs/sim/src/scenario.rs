@@ -153,6 +153,29 @@ pub struct Controller {
     pub disturbance_bandwidth_rad_s: f64,
     /// Force guard limit, N.
     pub force_limit_n: f64,
+    /// kb-dob's gains when the heart motion is estimated online
+    /// (`[controller.estimated_heart]`; absent: `a1`, `a2` in every case).
+    /// See [`Scenario::for_estimated_heart`].
+    #[serde(default)]
+    pub estimated_heart: Option<EstimatedHeartGains>,
+}
+
+/// The force loop's gains for an estimated heart motion.
+///
+/// With the heart motion known (the simulator's truth), the force sensor's
+/// noise is what the loop must not amplify, and the paper's soft gains are
+/// best. With an online estimate the feed-forward carries the estimator's
+/// error (about 10 mm/s of velocity on the in vivo recording, 0.3 N through
+/// the tissue's damping) and, until the estimator has converged, no heart
+/// motion at all: the heart is then a disturbance that only the feedback
+/// rejects, and a stiffer loop is better.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EstimatedHeartGains {
+    /// a1.
+    pub a1: f64,
+    /// a2.
+    pub a2: f64,
 }
 
 /// The force sensor (ATI Mini40 class).
@@ -394,6 +417,10 @@ impl Scenario {
             "(0, observer_bandwidth_rad_s]",
         )?;
         positive("controller.force_limit_n", k.force_limit_n, 50.0, "(0, 50]")?;
+        if let Some(g) = &k.estimated_heart {
+            positive("controller.estimated_heart.a1", g.a1, 1e6, "(0, 1e6]")?;
+            positive("controller.estimated_heart.a2", g.a2, 1e4, "(0, 1e4]")?;
+        }
         let s = &self.sensor;
         if !["none", "uniform", "gaussian"].contains(&s.noise.as_str()) {
             return Err(err(
@@ -462,6 +489,22 @@ impl Scenario {
     /// The law, validated at parse time.
     pub fn law(&self) -> LawKind {
         LawKind::from_name(&self.controller.law).unwrap_or(LawKind::SHIPPED)
+    }
+
+    /// The scenario as a controller fed with an online estimate of the
+    /// heart motion runs it: for kb-dob, the gains of
+    /// `[controller.estimated_heart]` if the scenario has that table
+    /// ([`EstimatedHeartGains`]); otherwise unchanged. The paper's laws and
+    /// the baselines keep their gains: they are compared as published. The
+    /// simulator (`--heart-estimated`) and the force-controller process (an
+    /// estimate feed) both take their controller from this.
+    pub fn for_estimated_heart(&self) -> Scenario {
+        let mut s = self.clone();
+        if let (LawKind::KbDob, Some(g)) = (self.law(), self.controller.estimated_heart) {
+            s.controller.a1 = g.a1;
+            s.controller.a2 = g.a2;
+        }
+        s
     }
 
     /// Desired force per axis at `t_s`, N.
@@ -652,5 +695,72 @@ mod tests {
         )
         .unwrap_err();
         assert!(err.to_string().contains("surprise"), "{err}");
+    }
+
+    #[test]
+    fn bad_estimated_heart_gains_name_their_key() {
+        let text = include_str!("../../../config/scenarios/paper-fig7.toml");
+        let from = "[controller.estimated_heart]\na1 = 90.0";
+        assert!(text.contains(from));
+        for (to, want) in [
+            (
+                "[controller.estimated_heart]\na1 = -3.0",
+                "f.toml: controller.estimated_heart.a1 = -3 is out of range (0, 1e6]",
+            ),
+            ("[controller.estimated_heart]\na1 = 90.0\na3 = 1.0", "a3"),
+        ] {
+            let err = Scenario::from_toml(&text.replacen(from, to, 1), "f.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(err.starts_with("f.toml: ") && err.contains(want), "{err}");
+            assert!(!err.contains('\n'), "{err}");
+        }
+    }
+
+    #[test]
+    fn an_estimated_heart_changes_only_kb_dobs_gains() {
+        let sc = Scenario::load("paper-fig7").unwrap();
+        assert_eq!((sc.controller.a1, sc.controller.a2), (30.0, 1.0));
+        let est = sc.for_estimated_heart();
+        assert_eq!((est.controller.a1, est.controller.a2), (90.0, 5.0));
+        let mut rest = est.clone();
+        (rest.controller.a1, rest.controller.a2) = (30.0, 1.0);
+        assert_eq!(rest, sc, "nothing else changes");
+        for law in ["paper", "paper-eq11", "elastic", "pi"] {
+            let mut other = sc.clone();
+            other.controller.law = law.to_owned();
+            assert_eq!(other.for_estimated_heart(), other, "{law}");
+        }
+        let mut without = sc.clone();
+        without.controller.estimated_heart = None;
+        assert_eq!(without.for_estimated_heart(), without);
+    }
+
+    /// The estimated-heart gains are critically damped on the model and
+    /// keep kb-dob stable over the ±50 % model box (the linearised closed
+    /// loop, corners included) on the paper's tissue and on issue 3's other
+    /// tissue (γ ×3, β ×0.4, α ×0.35).
+    #[test]
+    fn the_estimated_heart_gains_are_stable_over_the_model_box() {
+        use beatforce_control::{ForceGains, LawSettings, analysis::worst_over_box};
+        for name in ["paper-fig7"] {
+            let sc = Scenario::load(name).unwrap().for_estimated_heart();
+            let gains = ForceGains::new(sc.controller.a1, sc.controller.a2).unwrap();
+            let alpha = sc.model_params().alpha_s;
+            assert!((gains.damping_ratio(alpha) - 1.0).abs() < 1e-9, "{name}");
+            let p = sc.tissue_params();
+            let other = KelvinBoltzmannParams::new(
+                3.0 * p.gamma_n_per_m,
+                0.4 * p.beta_n_s_per_m,
+                0.35 * p.alpha_s,
+            );
+            for tissue in [p, other] {
+                let mut s = LawSettings::new(tissue);
+                s.gains = gains;
+                let scan = worst_over_box(LawKind::KbDob, &tissue, &s, 0.5, 11);
+                assert_eq!(scan.unstable_points, 0, "{name} {scan:?}");
+                assert!(scan.worst_abscissa < -1.0, "{name} {scan:?}");
+            }
+        }
     }
 }
