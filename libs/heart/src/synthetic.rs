@@ -144,6 +144,33 @@ pub struct SyntheticHeart {
     config: SyntheticConfig,
     beats: Vec<Beat>,
     cycle_s: f64,
+    /// Per heartbeat harmonic and axis: amplitude, cos and sin of the phase.
+    heart_terms: Vec<[Term; 3]>,
+    /// The same for the respiration harmonics.
+    respiration_terms: Vec<[Term; 3]>,
+}
+
+/// One harmonic on one axis, `a·sin(n·φ + ψ)` as `a·(cos ψ, sin ψ)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Term {
+    a_cos: f64,
+    a_sin: f64,
+}
+
+fn terms(harmonics: &[Harmonic]) -> Vec<[Term; 3]> {
+    harmonics
+        .iter()
+        .map(|h| {
+            std::array::from_fn(|axis| {
+                let (s, c) = h.phase_rad[axis].sin_cos();
+                let a = h.amplitude_m[axis];
+                Term {
+                    a_cos: a * c,
+                    a_sin: a * s,
+                }
+            })
+        })
+        .collect()
 }
 
 fn check_harmonics(name: &'static str, h: &[Harmonic]) -> Result<(), ParamError> {
@@ -218,6 +245,8 @@ impl SyntheticHeart {
             start_s += period_s;
         }
         Ok(Self {
+            heart_terms: terms(&config.heart),
+            respiration_terms: terms(&config.respiration),
             config,
             beats,
             cycle_s: start_s,
@@ -260,21 +289,23 @@ impl SyntheticHeart {
     }
 }
 
-/// Adds `Σ A ∘ sin(h·φ + ψ)` and its derivatives for phase φ (rad), φ'
-/// (rad/s), φ'' (rad/s²).
-fn add_harmonics(out: &mut HeartSample, harmonics: &[Harmonic], phi: f64, dphi: f64, ddphi: f64) {
-    for (i, h) in harmonics.iter().enumerate() {
+/// Adds `Σ A ∘ sin(n·φ + ψ)` and its derivatives for phase φ (rad), φ'
+/// (rad/s), φ'' (rad/s²). `sin(n·φ + ψ) = sin(nφ)·cos ψ + cos(nφ)·sin ψ`,
+/// with `sin(nφ)`, `cos(nφ)` from one `sin_cos` by the angle-addition
+/// recurrence (at most 16 harmonics: a few ulps).
+fn add_harmonics(out: &mut HeartSample, terms: &[[Term; 3]], phi: f64, dphi: f64, ddphi: f64) {
+    let (s1, c1) = phi.sin_cos();
+    let (mut sn, mut cn) = (s1, c1);
+    for (i, per_axis) in terms.iter().enumerate() {
         let n = (i + 1) as f64;
-        for axis in 0..3 {
-            let a = h.amplitude_m[axis];
-            if a == 0.0 {
-                continue;
-            }
-            let (s, c) = (n * phi + h.phase_rad[axis]).sin_cos();
-            out.position_m[axis] += a * s;
-            out.velocity_m_s[axis] += a * n * dphi * c;
-            out.acceleration_m_s2[axis] += a * (n * ddphi * c - n * n * dphi * dphi * s);
+        for (axis, t) in per_axis.iter().enumerate() {
+            let s = sn * t.a_cos + cn * t.a_sin; // a·sin(nφ + ψ)
+            let c = cn * t.a_cos - sn * t.a_sin; // a·cos(nφ + ψ)
+            out.position_m[axis] += s;
+            out.velocity_m_s[axis] += n * dphi * c;
+            out.acceleration_m_s2[axis] += n * ddphi * c - n * n * dphi * dphi * s;
         }
+        (sn, cn) = (sn * c1 + cn * s1, cn * c1 - sn * s1);
     }
 }
 
@@ -287,7 +318,7 @@ impl HeartMotion for SyntheticHeart {
         let (beats, rate, rate_dot) = self.heart_phase(t_s);
         add_harmonics(
             &mut out,
-            &self.config.heart,
+            &self.heart_terms,
             TAU * beats.fract(),
             TAU * rate,
             TAU * rate_dot,
@@ -296,7 +327,7 @@ impl HeartMotion for SyntheticHeart {
         let cycles = f_r * t_s;
         add_harmonics(
             &mut out,
-            &self.config.respiration,
+            &self.respiration_terms,
             TAU * (cycles - cycles.floor()),
             TAU * f_r,
             0.0,

@@ -1,5 +1,7 @@
 //! One controller step, one plant period, and the whole 15 s three-axis
-//! paper-fig7 scenario.
+//! paper-fig7 scenario, on the full joint-space plant and on the reduced
+//! plant the sweeps run (`beatforce_sim::reduced`; the heart table built
+//! inside the measured run, as a single run would).
 
 use beatforce_control::{
     AxisLaw, ControllerConfig, ControllerInput, ForceController, GuardSettings, HeartInput,
@@ -7,6 +9,7 @@ use beatforce_control::{
 };
 use beatforce_d2m2::{D2m2, PostureGains, Vector3};
 use beatforce_heart::{SyntheticConfig, SyntheticHeart};
+use beatforce_sim::reduced::{ReducedSimulation, ScenarioTable, SweepRunOptions, TipInertiaMap};
 use beatforce_sim::{RunOptions, Scenario, Simulation};
 use beatforce_tissue::KelvinBoltzmannParams;
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -55,6 +58,23 @@ fn whole_scenario(c: &mut Criterion) {
     group.bench_function("paper-fig7 15 s, 3 axes (kb-dob)", |b| {
         b.iter(|| black_box(sim.run(Some(&heart), &RunOptions { trace_every: 0 })))
     });
+    let map = std::sync::Arc::new(TipInertiaMap::for_scenario(&scenario, &robot).unwrap());
+    let reduced = ReducedSimulation::new(&scenario, &robot, map).unwrap();
+    let opts = SweepRunOptions {
+        trace_every: 0,
+        heart_delay_ticks: 0,
+    };
+    group.bench_function("paper-fig7 15 s, 3 axes (kb-dob), reduced plant", |b| {
+        b.iter(|| {
+            let table = ScenarioTable::new(&scenario, Some(&heart), reduced.steps_per_tick());
+            black_box(reduced.run(&table, &opts).unwrap())
+        })
+    });
+    let table = ScenarioTable::new(&scenario, Some(&heart), reduced.steps_per_tick());
+    group.bench_function(
+        "paper-fig7 15 s, 3 axes (kb-dob), reduced plant, heart table shared",
+        |b| b.iter(|| black_box(reduced.run(&table, &opts).unwrap())),
+    );
     group.finish();
 }
 

@@ -172,13 +172,17 @@ impl ScenarioTable {
         };
         let steps = scenario_steps(scenario);
         let steps_per_tick = steps_per_tick.max(1);
-        let ticks = (0..=steps)
+        let ticks: Vec<HeartSample> = (0..=steps)
             .map(|n| profile.sample(tick_time_s(scenario, n)))
             .collect();
         let per_tick = 2 * steps_per_tick;
         let positions = (0..=steps * per_tick)
             .map(|j| {
                 let (n, i) = (j / per_tick, j % per_tick);
+                if i == 0 {
+                    // The tick's own sample: the same time, the same value.
+                    return ticks[n].position_m.into();
+                }
                 let t = tick_time_s(scenario, n)
                     + i as f64 * scenario.control_period_s / per_tick as f64;
                 profile.sample(t).position_m.into()
